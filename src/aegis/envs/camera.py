@@ -1,0 +1,104 @@
+"""Pinhole cameras mounted on the ego and their projection matrices."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A pinhole camera rigidly mounted on the ego.
+
+    Attributes:
+        name: key of this camera's image.
+        yaw: mounting yaw relative to the ego heading [deg], left positive.
+        width, height: image size [px].
+        hfov: horizontal field of view [deg].
+        mount_height: height above ground [m].
+        forward: mounting position along the ego heading from the box centre [m].
+        pitch: [deg], negative looks down.
+    """
+
+    name: str = "front"
+    yaw: float = 0.0
+    width: int = 80
+    height: int = 45
+    hfov: float = 90.0
+    mount_height: float = 1.5
+    forward: float = 0.5
+    pitch: float = -5.0
+
+    def __post_init__(self) -> None:
+        if self.width < 2 or self.height < 2:
+            raise ValueError(f"camera size must be >= 2 px, got {self.width!r}x{self.height!r}")
+        if not 10.0 <= self.hfov <= 170.0:
+            raise ValueError(f"hfov must be in [10, 170] deg, got {self.hfov!r}")
+
+    @property
+    def focal(self) -> float:
+        """Focal length [px] (square pixels)."""
+        return 0.5 * self.width / np.tan(np.radians(self.hfov) / 2.0)
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        f = self.focal
+        return np.array(
+            [[f, 0.0, (self.width - 1) / 2.0], [0.0, f, (self.height - 1) / 2.0], [0, 0, 1.0]]
+        )
+
+    def pixels_per_degree(self) -> float:
+        """Pixels per visual degree at the image centre [px/deg]."""
+        return float(self.focal * np.tan(np.radians(1.0)))
+
+    def resized(self, width: int, height: int) -> CameraSpec:
+        """Same mount and FOV at another image size."""
+        return CameraSpec(
+            self.name, self.yaw, width, height, self.hfov, self.mount_height, self.forward,
+            self.pitch,
+        )
+
+    def pose(self, ego_xy: np.ndarray, ego_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """World→camera rotation ``R`` (3×3, rows x right, y down, z forward) and centre ``C``."""
+        yaw = ego_yaw + np.radians(self.yaw)
+        th = np.radians(self.pitch)
+        f = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        up = np.array([0.0, 0.0, 1.0])
+        z_c = np.cos(th) * f + np.sin(th) * up
+        up_c = -np.sin(th) * f + np.cos(th) * up
+        R = np.stack([-left, -up_c, z_c])
+        c = np.array(
+            [
+                ego_xy[0] + self.forward * np.cos(ego_yaw),
+                ego_xy[1] + self.forward * np.sin(ego_yaw),
+                self.mount_height,
+            ]
+        )
+        return R, c
+
+    def sky_mask(self) -> np.ndarray:
+        """``(H, W)`` bool: pixels whose rays point at or above the horizon (flat ground)."""
+        kinv = np.linalg.inv(self.intrinsics)
+        v, u = np.mgrid[0 : self.height, 0 : self.width]
+        rays = kinv @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+        th = np.radians(self.pitch)
+        # world-up component of a camera-frame ray: up = -y_c*cos(th) + z_c*sin(th)
+        up = -rays[1] * np.cos(th) + rays[2] * np.sin(th)
+        return (up >= -1e-3).reshape(self.height, self.width)
+
+
+def rig(name: str, *, width: int = 80, height: int = 45, hfov: float = 90.0) -> list[CameraSpec]:
+    """Named camera rigs: ``forward``, ``left30`` (yawed 30° left), ``tri`` (front, ±60°)."""
+    if name == "forward":
+        return [CameraSpec("front", 0.0, width, height, hfov)]
+    if name == "left30":
+        return [CameraSpec("left30", 30.0, width, height, hfov)]
+    if name == "tri":
+        return [
+            CameraSpec("left", 60.0, width, height, hfov),
+            CameraSpec("front", 0.0, width, height, hfov),
+            CameraSpec("right", -60.0, width, height, hfov),
+        ]
+    raise ValueError(f"unknown camera rig {name!r}; valid: ['forward', 'left30', 'tri']")

@@ -1,0 +1,211 @@
+"""The simulator loop shared by the gymnasium and TorchRL envs.
+
+One step: action → ego speed (SUMO's safety logic off for the ego) → scenario scripts the
+actors → ``libsumo.simulationStep`` → world snapshot → collisions, TTC, reward terms →
+semantic camera images.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import libsumo
+import numpy as np
+
+from aegis.envs import classes as C
+from aegis.envs.camera import CameraSpec, rig
+from aegis.envs.geometry import boxes_overlap, box_corners
+from aegis.envs.raster import Rasteriser
+from aegis.envs.scenarios.base import Scenario
+from aegis.envs.sumo_scene import scene_for
+from aegis.envs.sumo_session import SumoSession, sumo_yaw
+from aegis.envs.world import Actors, EgoState, WorldSnapshot
+
+TTC_MAX = 5.0  # [s] (paper Eq. 4 clips to [0, 5])
+DISTANCE_MAX = 100.0  # [m] reported when nothing is in the ego's path
+POLICY_SIZE = (45, 80)  # (H, W) [px]
+ATTENTION_SIZE = (72, 128)  # (H, W) [px]
+
+
+def gap_reward(t_gap: float) -> float:
+    """Paper Eq. 2: ``T_gap`` in [1, 2] s is rewarded, shorter or longer gaps penalised."""
+    if 1.0 <= t_gap <= 2.0:
+        return float(t_gap)
+    if t_gap < 1.0:
+        return float(max(-1.0 / max(t_gap, 1e-6), -10.0))
+    return float(max(-t_gap, -10.0))
+
+
+@dataclass
+class StepInfo:
+    """Per-step measurements (all floats are SI units)."""
+
+    ttc: float = TTC_MAX
+    distance: float = DISTANCE_MAX
+    ego_speed: float = 0.0
+    travelled: float = 0.0
+    collision: bool = False
+    goal: bool = False
+    reward_terms: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "ttc": self.ttc, "distance": self.distance, "ego_speed": self.ego_speed,
+            "travelled": self.travelled, "collision": self.collision, "goal": self.goal,
+            "reward_terms": dict(self.reward_terms),
+        }
+
+
+class DrivingCore:
+    """Runs one scenario in this process's libsumo.
+
+    Args:
+        scenario: the scenario instance (owns town, case and config).
+        size: policy image size ``(H, W)`` [px].
+        attention_size: also render ``attention_pixels`` at this size (None: off).
+        instance: also return instance-id images.
+        fixed_action: if set, every action is replaced by this value (paper's fixed-action
+            evaluation uses throttle 0.6).
+    """
+
+    def __init__(
+        self, scenario: Scenario, *, size: tuple[int, int] = POLICY_SIZE,
+        attention_size: tuple[int, int] | None = None, instance: bool = False,
+        fixed_action: float | None = None,
+    ) -> None:
+        if fixed_action is not None and not -1.0 <= fixed_action <= 1.0:
+            raise ValueError(f"fixed_action must be in [-1, 1], got {fixed_action!r}")
+        self.scenario = scenario
+        self.cfg = scenario.config
+        self.sim = SumoSession(scenario.files, step_length=self.cfg["step_length"])
+        scene = scene_for(scenario.files)
+        self.cameras: list[CameraSpec] = rig(scenario.rig, width=size[1], height=size[0])
+        self.raster = Rasteriser(scene, self.cameras)
+        self.att_raster = None
+        if attention_size is not None:
+            att_cams = [c.resized(attention_size[1], attention_size[0]) for c in self.cameras]
+            self.att_raster = Rasteriser(scene, att_cams)
+        self.instance = instance
+        self.fixed_action = fixed_action
+        self.static = scenario.static_actors()
+        self.world: WorldSnapshot | None = None
+        self.info = StepInfo()
+        self.steps = 0
+        self._odo0 = 0.0
+        self._s_ego = 0.0
+
+    # ------------------------------------------------------------------ api
+    def reset(self, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        rng = np.random.default_rng(seed)
+        self.sim.reset(int(rng.integers(0, 2**31 - 1)))
+        self.static = self.scenario.static_actors()
+        self.scenario.populate(self.sim, rng)
+        self.sim.step()
+        self.steps = 0
+        self._read_world()
+        self._odo0 = float(self.sim.ego_state()[libsumo.VAR_DISTANCE])
+        self.info = self._measure(collided=False)
+        return self._observe(), self.info.as_dict()
+
+    def step(self, action: float) -> tuple[dict[str, np.ndarray], float, bool, bool, dict]:
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        a = self.fixed_action if self.fixed_action is not None else float(action)
+        if not math.isfinite(a):
+            raise ValueError(f"action must be finite, got {action!r}")
+        a = min(max(a, -1.0), 1.0)
+        e = self.cfg["ego"]
+        acc = a * (e["max_accel"] if a >= 0 else e["max_brake"])
+        v = min(max(self.world.ego.speed + acc * self.sim.step_length, 0.0), e["max_speed"])
+        libsumo.vehicle.setSpeed("ego", v)
+        self.scenario.control(self.sim, self.world, self.steps)
+        self.sim.step()
+        self.steps += 1
+        sumo_hit = self.sim.ego_collided()
+        self._read_world()
+        self.info = self._measure(collided=sumo_hit)
+        terms = self.info.reward_terms
+        w = self.cfg["reward"]
+        reward = float(sum(w[k] * terms[k] for k in terms))
+        terminated = self.info.collision or self.info.goal
+        truncated = (not terminated) and self.steps >= self.cfg["time_limit"]
+        return self._observe(), reward, terminated, truncated, self.info.as_dict()
+
+    def close(self) -> None:
+        self.sim.close()
+
+    # ------------------------------------------------------------------ internals
+    def _read_world(self) -> None:
+        res = self.sim.ego_state()
+        yaw = sumo_yaw(res[libsumo.VAR_ANGLE])
+        front = np.asarray(res[libsumo.VAR_POSITION], dtype=np.float64)
+        length, width = 4.5, 1.8
+        xy = front - 0.5 * length * np.array([math.cos(yaw), math.sin(yaw)])
+        ego = EgoState(xy, yaw, float(res[libsumo.VAR_SPEED]), length, width)
+        actors = Actors.concat([self.sim.actors(), self.static])
+        self.world = WorldSnapshot(self.sim.time, ego, actors)
+        self._travelled = float(res[libsumo.VAR_DISTANCE])
+        self._s_ego = float(self.scenario.path.project(xy[None])[0][0])
+
+    def ego_box(self) -> np.ndarray:
+        ego = self.world.ego
+        return box_corners(ego.xy[None], np.array([ego.yaw]), np.array([ego.length]),
+                           np.array([ego.width]))[0]
+
+    def _path_gap(self) -> tuple[float, float]:
+        """(bumper gap [m], closing speed [m/s]) to the nearest actor in the ego's path."""
+        a, ego = self.world.actors, self.world.ego
+        if not len(a):
+            return DISTANCE_MAX, 0.0
+        path = self.scenario.path
+        s, d = path.project(a.xy)
+        ahead = s - self._s_ego
+        lateral = 0.5 * (ego.width + a.width) + 0.3
+        inpath = (np.abs(d) < lateral) & (ahead > 0) & (ahead < DISTANCE_MAX)
+        if not inpath.any():
+            return DISTANCE_MAX, 0.0
+        gaps = np.where(inpath, ahead - 0.5 * (ego.length + a.length), np.inf)
+        j = int(np.argmin(gaps))
+        v_front = a.speed[j] * math.cos(a.yaw[j] - path.heading_at(float(s[j])))
+        return float(max(gaps[j], 0.0)), float(ego.speed - v_front)
+
+    def _measure(self, *, collided: bool) -> StepInfo:
+        ego, a = self.world.ego, self.world.actors
+        hit = bool(collided)
+        if len(a):
+            hit = hit or bool(boxes_overlap(self.ego_box(), a.corners()).any())
+        gap, closing = self._path_gap()
+        ttc = TTC_MAX if closing <= 1e-6 else float(np.clip(gap / closing, 0.0, TTC_MAX))
+        travelled = self._travelled - self._odo0
+        gd = self.cfg["goal_distance"]
+        goal = (not hit) and (
+            travelled >= gd if gd is not None else self._s_ego >= self.scenario.goal_s()
+        )
+        stopped = ego.speed < self.cfg["stop_speed"]
+        if gap >= DISTANCE_MAX:
+            r_gap = 0.0
+        else:
+            r_gap = gap_reward(gap / ego.speed) if ego.speed > 1e-6 else -10.0
+        terms = {"goal": float(goal), "collision": float(hit), "idle": float(stopped),
+                 "gap": r_gap}
+        return StepInfo(ttc, gap, ego.speed, travelled, hit, goal, terms)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        ego, actors = self.world.ego, self.world.actors
+        obs: dict[str, np.ndarray] = {}
+        if self.instance:
+            obs["pixels"], obs["instance"] = self.raster.render(ego, actors, instance=True)
+        else:
+            obs["pixels"] = self.raster.render(ego, actors)
+        if self.att_raster is not None:
+            obs["attention_pixels"] = self.att_raster.render(ego, actors)
+        return obs
+
+    def expert_action(self) -> float:
+        """The scenario's scripted driver on the current state."""
+        return self.scenario.expert_action(self.world, self._s_ego)
+
+    def bev(self) -> np.ndarray:
+        return self.raster.bev(self.world.ego, self.world.actors, ego_class=C.OTHER)

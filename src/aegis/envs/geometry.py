@@ -1,0 +1,145 @@
+"""Planar geometry: oriented boxes, separating-axis overlap tests and polyline paths.
+
+All coordinates are world metres [m], angles radians counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def box_corners(
+    xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np.ndarray
+) -> np.ndarray:
+    """Corners of oriented boxes, counter-clockwise.
+
+    Args:
+        xy: centres ``(N, 2)`` [m].
+        yaw: headings ``(N,)`` [rad].
+        length: extents along the heading ``(N,)`` [m].
+        width: extents across the heading ``(N,)`` [m].
+
+    Returns:
+        ``(N, 4, 2)`` corner coordinates [m].
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    c, s = np.cos(yaw), np.sin(yaw)
+    hl, hw = 0.5 * np.asarray(length), 0.5 * np.asarray(width)
+    fwd = np.stack([c, s], axis=-1) * hl[..., None]
+    left = np.stack([-s, c], axis=-1) * hw[..., None]
+    ctr = xy[:, None, :]
+    signs_f = np.array([1.0, -1.0, -1.0, 1.0])[None, :, None]
+    signs_l = np.array([-1.0, -1.0, 1.0, 1.0])[None, :, None]
+    return ctr + signs_f * fwd[:, None, :] + signs_l * left[:, None, :]
+
+
+def _project(poly: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # poly (N, V, 2), axes (N, A, 2) -> min/max (N, A)
+    proj = np.einsum("nvd,nad->nav", poly, axes)
+    return proj.min(axis=-1), proj.max(axis=-1)
+
+
+def _edge_normals(poly: np.ndarray) -> np.ndarray:
+    edges = np.roll(poly, -1, axis=1) - poly
+    return np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+
+
+def boxes_overlap(box: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """Separating-axis test of one convex quad against many.
+
+    Args:
+        box: ``(4, 2)`` corners of the reference box [m].
+        others: ``(N, 4, 2)`` corners [m].
+
+    Returns:
+        ``(N,)`` bool, True where the footprints intersect.
+    """
+    others = np.asarray(others, dtype=np.float64)
+    n = others.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    ref = np.broadcast_to(box[None], (n, 4, 2))
+    axes = np.concatenate([_edge_normals(ref)[:, :2], _edge_normals(others)[:, :2]], axis=1)
+    amin, amax = _project(ref, axes)
+    bmin, bmax = _project(others, axes)
+    separated = (amax < bmin) | (bmax < amin)
+    return ~separated.any(axis=1)
+
+
+@dataclass(frozen=True)
+class Path:
+    """A polyline with arc-length parametrisation (the ego's route centre line)."""
+
+    points: np.ndarray  # (P, 2) [m]
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] != 2:
+            raise ValueError(f"Path needs (P>=2, 2) points, got shape {pts.shape!r}")
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6])
+        object.__setattr__(self, "points", pts[keep])
+
+    @property
+    def cumlen(self) -> np.ndarray:
+        seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        return np.concatenate([[0.0], np.cumsum(seg)])
+
+    @property
+    def length(self) -> float:
+        return float(self.cumlen[-1])
+
+    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        a, b = self.points[:-1], self.points[1:]
+        ab = b - a
+        seg_len2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+        ap = xy[:, None, :] - a[None]
+        t = np.clip((ap * ab[None]).sum(-1) / seg_len2[None], 0.0, 1.0)
+        closest = a[None] + t[..., None] * ab[None]
+        dist2 = ((xy[:, None, :] - closest) ** 2).sum(-1)
+        k = dist2.argmin(axis=1)
+        idx = np.arange(xy.shape[0])
+        seg = np.sqrt(seg_len2)
+        s = self.cumlen[k] + t[idx, k] * seg[k]
+        cross = ab[k, 0] * ap[idx, k, 1] - ab[k, 1] * ap[idx, k, 0]
+        d = np.sign(cross) * np.sqrt(dist2[idx, k])
+        return s, d
+
+    def point_at(self, s: float | np.ndarray) -> np.ndarray:
+        """Point(s) at arc length ``s`` [m] (clamped to the path)."""
+        cl = self.cumlen
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, cl[-1])
+        x = np.interp(s, cl, self.points[:, 0])
+        y = np.interp(s, cl, self.points[:, 1])
+        return np.stack([x, y], axis=-1)
+
+    def heading_at(self, s: float) -> float:
+        """Tangent heading [rad] at arc length ``s`` [m]."""
+        cl = self.cumlen
+        k = int(np.clip(np.searchsorted(cl, s, side="right") - 1, 0, len(cl) - 2))
+        d = self.points[k + 1] - self.points[k]
+        return float(np.arctan2(d[1], d[0]))
+
+
+def polyline_intersection(p: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    """First intersection point of polyline ``p`` with polyline ``q`` (walking along ``p``)."""
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    for i in range(len(p) - 1):
+        a, r = p[i], p[i + 1] - p[i]
+        c, s = q[:-1], q[1:] - q[:-1]
+        denom = r[0] * s[:, 1] - r[1] * s[:, 0]
+        ok = np.abs(denom) > 1e-12
+        diff = c - a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (diff[:, 0] * s[:, 1] - diff[:, 1] * s[:, 0]) / denom
+            u = (diff[:, 0] * r[1] - diff[:, 1] * r[0]) / denom
+        hit = ok & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+        if hit.any():
+            j = np.flatnonzero(hit)
+            tj = t[j].min()
+            return a + tj * r
+    return None

@@ -1,0 +1,333 @@
+"""OpenCV rasteriser: semantic-segmentation camera images from a world snapshot.
+
+Ground classes (road, sidewalk, lines, terrain, water) are painted once into a bird's-eye
+raster; each camera image's ground is then one exact perspective warp of that raster (the
+ground plane maps to the image by a homography). Vertical objects — buildings, fences,
+vegetation, vehicles, pedestrians — are convex prisms clipped at the near plane, projected,
+and filled far → near (painter's order), so occlusion emerges from the geometry. No
+per-pixel Python: numpy for the projection, ``cv2.warpPerspective`` / ``cv2.fillConvexPoly``
+for the pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from aegis.envs import classes as C
+from aegis.envs.camera import CameraSpec
+from aegis.envs.world import Actors, EgoState, StaticScene
+
+_K = 8  # footprint vertices per prism after padding
+_SHIFT = 4  # sub-pixel bits for cv2 polygon filling
+_NEAR = 0.05  # near plane [m]
+
+
+def _pad_footprint(fp: np.ndarray) -> np.ndarray:
+    fp = np.asarray(fp, dtype=np.float64)
+    if fp.ndim != 2 or fp.shape[1] != 2 or not 3 <= fp.shape[0] <= _K:
+        raise ValueError(f"prism footprint must be (3..{_K}, 2), got shape {fp.shape!r}")
+    if fp.shape[0] < _K:
+        fp = np.concatenate([fp, np.repeat(fp[-1:], _K - fp.shape[0], axis=0)])
+    return fp
+
+
+def _edge_index() -> tuple[np.ndarray, np.ndarray]:
+    i = np.arange(_K)
+    bottom = np.stack([i, (i + 1) % _K], axis=1)
+    top = bottom + _K
+    vert = np.stack([i, i + _K], axis=1)
+    e = np.concatenate([bottom, top, vert])
+    return e[:, 0], e[:, 1]
+
+
+_E0, _E1 = _edge_index()
+
+
+class Rasteriser:
+    """Renders class-id (and optionally instance-id) images for a set of ego cameras.
+
+    Args:
+        scene: the town's static geometry.
+        cameras: camera specs; all images of one call share the first camera's size.
+        bev_resolution: ground raster resolution [m/px].
+        max_range: objects farther than this from a camera are skipped [m].
+    """
+
+    def __init__(
+        self,
+        scene: StaticScene,
+        cameras: list[CameraSpec],
+        *,
+        bev_resolution: float = 0.1,
+        max_range: float = 80.0,
+    ) -> None:
+        if not cameras:
+            raise ValueError("Rasteriser needs at least one camera, got []")
+        sizes = {(c.width, c.height) for c in cameras}
+        if len(sizes) != 1:
+            raise ValueError(f"all cameras of a rig must share one image size, got {sizes!r}")
+        if bev_resolution <= 0:
+            raise ValueError(f"bev_resolution must be > 0 m/px, got {bev_resolution!r}")
+        self.scene = scene
+        self.cameras = list(cameras)
+        self.max_range = float(max_range)
+        self.res = float(bev_resolution)
+        self._build_ground()
+        self._build_prisms()
+        self._sky = [c.sky_mask() for c in self.cameras]
+        self._K = [c.intrinsics for c in self.cameras]
+        self._planes = [self._frustum(K) for K in self._K]
+        self._Kinv = [np.linalg.inv(K) for K in self._K]
+
+    # ------------------------------------------------------------------ static parts
+    def _world_to_bev(self, pts: np.ndarray) -> np.ndarray:
+        x0, _, _, y1 = self._bev_origin
+        return np.stack([(pts[:, 0] - x0) / self.res, (y1 - pts[:, 1]) / self.res], axis=1)
+
+    def _build_ground(self) -> None:
+        xmin, ymin, xmax, ymax = self.scene.bounds
+        w = int(np.ceil((xmax - xmin) / self.res)) + 1
+        h = int(np.ceil((ymax - ymin) / self.res)) + 1
+        if w * h > 400e6:
+            raise ValueError(f"town too large for a {self.res} m/px ground raster: {w}x{h} px")
+        self._bev_origin = (xmin, ymin, xmax, ymax)
+        bev = np.full((h, w), self.scene.background, dtype=np.uint8)
+        one = 1 << _SHIFT
+        for cls, poly in self.scene.ground:
+            p = np.round(self._world_to_bev(np.asarray(poly)) * one).astype(np.int32)
+            cv2.fillPoly(bev, [p], int(cls), lineType=cv2.LINE_8, shift=_SHIFT)
+        for cls, line, width in self.scene.lines:
+            p = np.round(self._world_to_bev(np.asarray(line)) * one).astype(np.int32)
+            thick = max(1, round(width / self.res))
+            cv2.polylines(bev, [p], False, int(cls), thickness=thick, lineType=cv2.LINE_8,
+                          shift=_SHIFT)
+        self.bev_raster = bev
+        # BEV pixel (col, row, 1) -> world (X, Y, 1)
+        self._A = np.array([[self.res, 0.0, xmin], [0.0, -self.res, ymax], [0.0, 0.0, 1.0]])
+
+    def _build_prisms(self) -> None:
+        prisms = self.scene.prisms
+        self._s_foot = np.array([_pad_footprint(p.footprint) for p in prisms]).reshape(-1, _K, 2)
+        self._s_z = np.array([[p.z0, p.z1] for p in prisms], dtype=np.float64).reshape(-1, 2)
+        self._s_cls = np.array([p.cls for p in prisms], dtype=np.int64)
+        self._s_verts = self._extrude(self._s_foot, self._s_z)
+        self._s_ctr = self._s_foot.mean(axis=1)
+        self._s_rad = np.linalg.norm(self._s_foot - self._s_ctr[:, None], axis=2).max(
+            axis=1, initial=0.0
+        )
+        zmid = self._s_z.mean(axis=1)
+        r3 = np.sqrt(self._s_rad**2 + (0.5 * (self._s_z[:, 1] - self._s_z[:, 0])) ** 2)
+        self._s_sph = np.stack([self._s_ctr[:, 0], self._s_ctr[:, 1], zmid, r3], 1).reshape(-1, 4)
+
+    @staticmethod
+    def _frustum(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit normals (x|y component, z component) of the side planes, one pixel margin."""
+        tx, ty = (K[0, 2] + 1.0) / K[0, 0], (K[1, 2] + 1.0) / K[1, 1]
+        nx = np.array([-1.0, tx]) / np.hypot(1.0, tx)
+        ny = np.array([-1.0, ty]) / np.hypot(1.0, ty)
+        return nx, ny
+
+    @staticmethod
+    def _extrude(foot: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """``(N, K, 2)`` footprints and ``(N, 2)`` heights → ``(N, 2K, 3)`` vertices."""
+        n = foot.shape[0]
+        out = np.empty((n, 2 * _K, 3))
+        out[:, :_K, :2] = foot
+        out[:, _K:, :2] = foot
+        out[:, :_K, 2] = z[:, :1]
+        out[:, _K:, 2] = z[:, 1:]
+        return out
+
+    # ------------------------------------------------------------------ per frame
+    def _gather(self, ego: EgoState, actors: Actors) -> tuple[np.ndarray, ...]:
+        d = self._s_ctr - ego.xy[None]
+        near = np.flatnonzero((d**2).sum(1) < (self.max_range + self._s_rad) ** 2)
+        verts, ctr, cls = self._s_verts[near], self._s_ctr[near], self._s_cls[near]
+        sph = self._s_sph[near]
+        inst = np.zeros(len(near), np.int64)
+        if len(actors):
+            corners = actors.corners()
+            foot = np.concatenate([corners, np.repeat(corners[:, -1:], _K - 4, 1)], 1)
+            z = np.stack([np.zeros(len(actors)), actors.height], axis=1)
+            verts = np.concatenate([verts, self._extrude(foot, z)])
+            ctr = np.concatenate([ctr, actors.xy])
+            cls = np.concatenate([cls, actors.cls.astype(np.int64)])
+            inst = np.concatenate([inst, actors.inst.astype(np.int64)])
+            h = actors.height / 2
+            a_r = np.sqrt((actors.length / 2) ** 2 + (actors.width / 2) ** 2 + h**2)
+            sph = np.concatenate([sph, np.stack([actors.xy[:, 0], actors.xy[:, 1], h, a_r], 1)])
+        return verts, ctr, cls, inst, sph
+
+    def render(
+        self, ego: EgoState, actors: Actors, *, instance: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Render every camera.
+
+        Args:
+            ego: ego pose.
+            actors: dynamic boxes (the ego itself must not be among them).
+            instance: also return instance ids (0 = static / background).
+
+        Returns:
+            class ids ``(n_cams, H, W)`` uint8, and with ``instance`` an int32 array alike.
+        """
+        verts, ctr, cls, inst, sph = self._gather(ego, actors)
+        cam0 = self.cameras[0]
+        out = np.empty((len(self.cameras), cam0.height, cam0.width), np.uint8)
+        out_i = np.zeros(out.shape, np.int32) if instance else None
+        for k, cam in enumerate(self.cameras):
+            R, c = cam.pose(ego.xy, ego.yaw)
+            self._ground(k, cam, R, c, out[k])
+            self._objects(k, cam, R, c, verts, ctr, cls, inst, out[k],
+                          None if out_i is None else out_i[k], sph)
+        return (out, out_i) if instance else out
+
+    def _ground(self, k: int, cam: CameraSpec, R: np.ndarray, c: np.ndarray, dst: np.ndarray) -> None:
+        hw = self._K[k] @ np.stack([R[:, 0], R[:, 1], -R @ c], axis=1)
+        h = hw @ self._A
+        cv2.warpPerspective(
+            self.bev_raster, h, (cam.width, cam.height), dst=dst, flags=cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=int(self.scene.background),
+        )
+        dst[self._sky[k]] = C.SKY
+
+    def _objects(
+        self, k: int, cam: CameraSpec, R: np.ndarray, c: np.ndarray, verts: np.ndarray,
+        ctr: np.ndarray, cls: np.ndarray, inst: np.ndarray, dst: np.ndarray,
+        dst_i: np.ndarray | None, sph: np.ndarray,
+    ) -> None:
+        if verts.shape[0] == 0:
+            return
+        Km = self._K[k]
+        fx, cx, fy, cy = Km[0, 0], Km[0, 2], Km[1, 1], Km[1, 2]
+        # bounding-sphere frustum cull, then exact per-vertex work on the survivors only
+        t = -R @ c
+        sc = sph[:, :3] @ R.T + t
+        r = sph[:, 3]
+        nx, ny = self._planes[k]
+        keep = (
+            (sc[:, 2] + r > _NEAR)
+            & (nx[0] * sc[:, 0] + nx[1] * sc[:, 2] >= -r)
+            & (-nx[0] * sc[:, 0] + nx[1] * sc[:, 2] >= -r)
+            & (ny[0] * sc[:, 1] + ny[1] * sc[:, 2] >= -r)
+            & (-ny[0] * sc[:, 1] + ny[1] * sc[:, 2] >= -r)
+        )
+        # objects smaller than half a pixel are skipped
+        keep &= fx * r >= 0.5 * np.maximum(sc[:, 2], _NEAR)
+        if not keep.any():
+            return
+        ctr, cls, inst = ctr[keep], cls[keep], inst[keep]
+        # homogeneous image coordinates (u·z, v·z, z) in one product: K [R | t]
+        KR, Kt = Km @ R, Km @ t
+        h = verts[keep] @ KR.T + Kt  # (n, 2K, 3)
+        z = h[..., 2]
+        one = float(1 << _SHIFT)
+        whole = z.min(axis=1) > _NEAR
+        items: list[tuple[int, np.ndarray]] = []
+        if whole.any():
+            iw = np.flatnonzero(whole)
+            q = h[iw]
+            uv = (q[..., :2] * (one / q[..., 2:])).astype(np.int32)
+            items = list(zip(iw.tolist(), uv, strict=True))
+        ip = np.flatnonzero(~whole & (z.max(axis=1) > _NEAR))
+        if ip.size:
+            # exact cull of near-plane-straddling objects: all vertices outside one side plane
+            w, hh = cam.width, cam.height
+            q = h[ip]
+            u, v, zz = q[..., 0], q[..., 1], q[..., 2]
+            out = (
+                (u < -1.0 * zz).all(1) | (u > (w + 1.0) * zz).all(1)
+                | (v < -1.0 * zz).all(1) | (v > (hh + 1.0) * zz).all(1)
+            )
+            kinv = self._Kinv[k]
+            for i in ip[~out]:
+                p = self._clip_near(h[i] @ kinv.T)
+                if p.shape[0] < 3:
+                    continue
+                uvz = p @ Km.T
+                uv = np.clip(uvz[:, :2] / uvz[:, 2:], -1e5, 1e5)
+                items.append((int(i), (uv * one).astype(np.int32)))
+        if not items:
+            return
+        ids = np.array([i for i, _ in items])
+        dist = ((ctr[ids] - c[None, :2]) ** 2).sum(1)
+        for j in np.argsort(-dist, kind="stable"):
+            i, pts = items[j]
+            poly = cv2.convexHull(pts)
+            cv2.fillConvexPoly(dst, poly, int(cls[i]), cv2.LINE_8, _SHIFT)
+            if dst_i is not None:
+                cv2.fillConvexPoly(dst_i, poly, int(inst[i]), cv2.LINE_8, _SHIFT)
+
+    @staticmethod
+    def _clip_near(p: np.ndarray) -> np.ndarray:
+        """Camera-frame vertices of a prism in front of the near plane plus its edges' crossings."""
+        front = p[:, 2] > _NEAR
+        a, b = p[_E0], p[_E1]
+        za, zb = a[:, 2], b[:, 2]
+        cross = (za - _NEAR) * (zb - _NEAR) < 0
+        t = (_NEAR - za[cross]) / (zb[cross] - za[cross])
+        inter = a[cross] + t[:, None] * (b[cross] - a[cross])
+        q = np.concatenate([p[front], inter])
+        q[:, 2] = np.maximum(q[:, 2], _NEAR)
+        return q
+
+    # ------------------------------------------------------------------ debug view
+    def bev(
+        self, ego: EgoState, actors: Actors, *, extent: float = 60.0, size: int = 160,
+        ego_class: int = C.OTHER,
+    ) -> np.ndarray:
+        """Bird's-eye debug view centred ahead of the ego, heading up.
+
+        Args:
+            extent: side of the square view [m].
+            size: side of the image [px].
+            ego_class: class id used to draw the ego box.
+
+        Returns:
+            ``(size, size)`` uint8 class ids.
+        """
+        m_per_px = extent / size
+        cy, sy = np.cos(ego.yaw), np.sin(ego.yaw)
+        centre = ego.xy + 0.3 * extent * np.array([cy, sy])
+        # view pixel (u, v) -> world: u to the right of heading, v down (backwards)
+        right = np.array([sy, -cy])
+        fwd = np.array([cy, sy])
+
+        def view_to_world(uv: np.ndarray) -> np.ndarray:
+            du = (uv[..., 0] - size / 2) * m_per_px
+            dv = (uv[..., 1] - size / 2) * m_per_px
+            return centre + du[..., None] * right - dv[..., None] * fwd
+
+        # affine from view px to bev px
+        src = np.array([[0.0, 0.0], [size, 0.0], [0.0, size]])
+        dst = self._world_to_bev(view_to_world(src))
+        M = cv2.getAffineTransform(src.astype(np.float32), dst.astype(np.float32))
+        img = cv2.warpAffine(
+            self.bev_raster, M, (size, size), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=int(self.scene.background),
+        )
+
+        def world_to_view(p: np.ndarray) -> np.ndarray:
+            d = p - centre
+            return np.stack(
+                [size / 2 + (d @ right) / m_per_px, size / 2 - (d @ fwd) / m_per_px], axis=-1
+            )
+
+        one = float(1 << _SHIFT)
+        near = ((self._s_ctr - centre) ** 2).sum(1) < (extent + self._s_rad) ** 2
+        for fp, cls in zip(self._s_foot[near], self._s_cls[near], strict=True):
+            p = (world_to_view(fp) * one).astype(np.int32)
+            cv2.fillConvexPoly(img, cv2.convexHull(p), int(cls), cv2.LINE_8, _SHIFT)
+        boxes = [(actors.corners(), actors.cls)] if len(actors) else []
+        ego_box = Actors(
+            ids=["ego"], cls=np.array([ego_class]), inst=np.array([0]), xy=ego.xy[None],
+            yaw=np.array([ego.yaw]), length=np.array([ego.length]), width=np.array([ego.width]),
+            height=np.array([1.5]), speed=np.array([ego.speed]),
+        )
+        boxes.append((ego_box.corners(), ego_box.cls))
+        for corners, clss in boxes:
+            for corner, cl in zip(corners, clss, strict=True):
+                p = (world_to_view(corner) * one).astype(np.int32)
+                cv2.fillConvexPoly(img, p, int(cl), cv2.LINE_8, _SHIFT)
+        return img

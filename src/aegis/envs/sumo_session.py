@@ -1,0 +1,188 @@
+"""The libsumo simulation of one environment (libsumo is one simulation per process)."""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import libsumo
+import numpy as np
+
+from aegis.envs import classes as C
+from aegis.envs.towns import TownFiles
+from aegis.envs.world import Actors
+
+log = logging.getLogger(__name__)
+
+_VEH_VARS = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED)
+_EGO_VARS = _VEH_VARS + (libsumo.VAR_DISTANCE,)
+
+#: vType id → (semantic class, height [m]).
+TYPE_INFO: dict[str, tuple[int, float]] = {
+    "ego": (C.CAR, 1.5), "car": (C.CAR, 1.5), "truck": (C.TRUCK, 3.2), "bus": (C.BUS, 3.0),
+    "ped": (C.PEDESTRIAN, 1.75),
+}
+_TYPE_SIZE = {"ego": (4.5, 1.8), "car": (4.5, 1.8), "truck": (8.0, 2.5), "bus": (11.0, 2.5),
+              "ped": (0.5, 0.5)}
+
+
+@dataclass
+class _Info:
+    cls: int
+    inst: int
+    length: float
+    width: float
+    height: float
+    person: bool
+
+
+def sumo_yaw(angle_deg: float) -> float:
+    """SUMO angle (degrees, 0 = north, clockwise) → yaw [rad] (counter-clockwise from +x)."""
+    return math.radians(90.0 - angle_deg)
+
+
+class SumoSession:
+    """Owns the process's libsumo simulation for one town.
+
+    Starting a second session in the same process while one is open raises, because
+    ``libsumo.start`` would silently replace the running simulation. Parallel environments
+    must live in separate processes (TorchRL ``ParallelEnv`` / multi-process collectors).
+
+    Args:
+        town: built town files.
+        step_length: simulation step [s].
+    """
+
+    _active: ClassVar[SumoSession | None] = None
+
+    def __init__(self, town: TownFiles, *, step_length: float = 0.1) -> None:
+        if step_length <= 0:
+            raise ValueError(f"step_length must be > 0 s, got {step_length!r}")
+        self.town = town
+        self.step_length = float(step_length)
+        self._started = False
+        self._info: dict[str, _Info] = {}
+        self._next_inst = 1
+        self.time = 0.0
+
+    def _args(self, seed: int) -> list[str]:
+        return [
+            "-n", str(self.town.net), "-r", str(self.town.types),
+            "--step-length", str(self.step_length), "--seed", str(int(seed) % (2**31)),
+            "--collision.action", "warn", "--collision.check-junctions", "true",
+            "--collision.mingap-factor", "0", "--time-to-teleport", "-1",
+            "--no-step-log", "true", "--no-warnings", "true", "--begin", "0",
+            "--default.action-step-length", str(self.step_length),
+            "--pedestrian.model", "nonInteracting",
+        ]
+
+    def reset(self, seed: int) -> None:
+        """(Re)load the simulation at time 0 with ``seed``."""
+        active = SumoSession._active
+        if active is not None and active is not self:
+            raise RuntimeError(
+                "libsumo runs one simulation per process and another aegis env holds it; "
+                "close() that env first, or run each env in its own process (ParallelEnv)"
+            )
+        if not self._started:
+            libsumo.start(["sumo", *self._args(seed)])
+            self._started = True
+            SumoSession._active = self
+        else:
+            libsumo.load(self._args(seed))
+        self._info.clear()
+        self._next_inst = 1
+        self.time = 0.0
+
+    def close(self) -> None:
+        if self._started:
+            libsumo.close()
+            self._started = False
+        if SumoSession._active is self:
+            SumoSession._active = None
+
+    # ------------------------------------------------------------------ actors
+    def _register(self, vid: str, type_id: str, person: bool) -> None:
+        if type_id not in TYPE_INFO:
+            raise ValueError(f"unknown actor type {type_id!r}; valid: {sorted(TYPE_INFO)}")
+        cls, height = TYPE_INFO[type_id]
+        length, width = _TYPE_SIZE[type_id]
+        self._info[vid] = _Info(cls, self._next_inst, length, width, height, person)
+        self._next_inst += 1
+
+    def add_vehicle(
+        self, vid: str, route: list[str], *, type_id: str = "car", lane: int = 0,
+        pos: float = 0.0, speed: float = 0.0, speed_mode: int | None = None,
+    ) -> None:
+        """Insert a vehicle now on ``route`` (edge ids) at ``lane``/``pos`` [m], ``speed`` [m/s]."""
+        rid = f"r_{vid}"
+        libsumo.route.add(rid, route)
+        libsumo.vehicle.add(vid, rid, typeID=type_id, depart="now", departLane=str(lane),
+                            departPos=f"{pos:.3f}", departSpeed=f"{max(speed, 0.0):.3f}")
+        libsumo.vehicle.setLaneChangeMode(vid, 0)
+        if speed_mode is not None:
+            libsumo.vehicle.setSpeedMode(vid, speed_mode)
+        libsumo.vehicle.subscribe(vid, _EGO_VARS if vid == "ego" else _VEH_VARS)
+        self._register(vid, type_id, person=False)
+
+    def add_person(self, pid: str, edges: list[str], *, pos: float, arrival: float,
+                   speed: float) -> None:
+        """A pedestrian walking ``edges`` from ``pos`` to ``arrival`` [m] at ``speed`` [m/s]."""
+        libsumo.person.add(pid, edges[0], pos=pos, depart=-3, typeID="ped")
+        libsumo.person.appendWalkingStage(pid, edges, arrivalPos=arrival, speed=speed)
+        libsumo.person.subscribe(pid, _VEH_VARS)
+        self._register(pid, "ped", person=True)
+
+    def step(self) -> None:
+        libsumo.simulationStep()
+        self.time += self.step_length
+
+    # ------------------------------------------------------------------ state
+    def ego_state(self) -> dict[int, object]:
+        res = libsumo.vehicle.getSubscriptionResults("ego")
+        if not res:
+            raise RuntimeError("the ego vehicle is not in the simulation (not inserted or gone)")
+        return res
+
+    def actors(self) -> Actors:
+        """All subscribed vehicles and persons except the ego, as centred boxes."""
+        veh = libsumo.vehicle.getAllSubscriptionResults()
+        per = libsumo.person.getAllSubscriptionResults()
+        ids, rows = [], []
+        for table in (veh, per):
+            for vid, res in table.items():
+                if vid == "ego" or not res:
+                    continue
+                info = self._info.get(vid)
+                if info is None:
+                    continue
+                ids.append(vid)
+                rows.append((res[libsumo.VAR_POSITION], res[libsumo.VAR_ANGLE],
+                             res[libsumo.VAR_SPEED], info))
+        if not ids:
+            return Actors()
+        pos = np.array([r[0] for r in rows], dtype=np.float64)
+        yaw = np.radians(90.0 - np.array([r[1] for r in rows], dtype=np.float64))
+        length = np.array([r[3].length for r in rows])
+        person = np.array([r[3].person for r in rows])
+        # SUMO reports vehicles by their front bumper; persons by their centre
+        back = np.where(person, 0.0, 0.5 * length)
+        xy = pos - back[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+        return Actors(
+            ids=ids,
+            cls=np.array([r[3].cls for r in rows], np.int64),
+            inst=np.array([r[3].inst for r in rows], np.int64),
+            xy=xy, yaw=yaw, length=length,
+            width=np.array([r[3].width for r in rows]),
+            height=np.array([r[3].height for r in rows]),
+            speed=np.array([r[2] for r in rows], dtype=np.float64),
+        )
+
+    def ego_collided(self) -> bool:
+        """True when SUMO's own collision list names the ego this step."""
+        return any("ego" in (c.collider, c.victim) for c in libsumo.simulation.getCollisions())
+
+    def instance_of(self, actor_id: str) -> int:
+        return self._info[actor_id].inst

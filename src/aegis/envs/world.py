@@ -1,0 +1,116 @@
+"""Simulator-agnostic world snapshot consumed by the rasteriser, rewards and observers.
+
+SUMO is the first producer (``aegis.envs.sumo``); nothing here knows about SUMO.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aegis.envs.geometry import box_corners
+
+
+@dataclass(frozen=True)
+class Prism:
+    """A vertical extrusion of a convex footprint (building, fence piece, tree, ...).
+
+    Attributes:
+        cls: semantic class id.
+        footprint: ``(K, 2)`` convex polygon [m], K ≤ 8.
+        z0: bottom height [m].
+        z1: top height [m].
+    """
+
+    cls: int
+    footprint: np.ndarray
+    z0: float
+    z1: float
+
+
+@dataclass
+class StaticScene:
+    """Static geometry of a town, read once.
+
+    Attributes:
+        ground: ``(class id, (N, 2) polygon)`` painted in list order (later on top).
+        lines: ``(class id, (N, 2) polyline, width [m])`` painted after the ground.
+        prisms: extruded 3D objects.
+        bounds: ``(xmin, ymin, xmax, ymax)`` [m].
+        background: class id of everything off the listed ground.
+    """
+
+    ground: list[tuple[int, np.ndarray]]
+    lines: list[tuple[int, np.ndarray, float]]
+    prisms: list[Prism]
+    bounds: tuple[float, float, float, float]
+    background: int
+
+
+@dataclass
+class Actors:
+    """Dynamic boxes as a structure of arrays (length ``A``).
+
+    Attributes:
+        ids: simulator ids (strings), for bookkeeping.
+        cls: semantic class ids ``(A,)``.
+        inst: instance ids ``(A,)`` (> 0; 0 is "no instance").
+        xy: box centres ``(A, 2)`` [m].
+        yaw: headings ``(A,)`` [rad].
+        length, width, height: extents ``(A,)`` [m].
+        speed: ``(A,)`` [m/s].
+    """
+
+    ids: list[str] = field(default_factory=list)
+    cls: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    inst: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    yaw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    length: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    width: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    height: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def corners(self) -> np.ndarray:
+        """Footprint corners ``(A, 4, 2)`` [m]."""
+        return box_corners(self.xy, self.yaw, self.length, self.width)
+
+    def index(self, actor_id: str) -> int:
+        return self.ids.index(actor_id)
+
+    @staticmethod
+    def concat(parts: list[Actors]) -> Actors:
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Actors()
+        return Actors(
+            ids=[i for p in parts for i in p.ids],
+            **{
+                k: np.concatenate([getattr(p, k) for p in parts])
+                for k in ("cls", "inst", "xy", "yaw", "length", "width", "height", "speed")
+            },
+        )
+
+
+@dataclass(frozen=True)
+class EgoState:
+    """Ego pose and size: centre ``xy`` [m], ``yaw`` [rad], ``speed`` [m/s], box [m]."""
+
+    xy: np.ndarray
+    yaw: float
+    speed: float
+    length: float
+    width: float
+
+
+@dataclass
+class WorldSnapshot:
+    """Everything the renderer and the reward see at one time step."""
+
+    time: float
+    ego: EgoState
+    actors: Actors
