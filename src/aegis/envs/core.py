@@ -160,22 +160,31 @@ class DrivingCore:
         if not len(a):
             return DISTANCE_MAX, 0.0
         path = self.scenario.path
-        s, d = path.project(a.xy)
+        cand = np.flatnonzero(((a.xy - ego.xy) ** 2).sum(1) < DISTANCE_MAX**2)
+        if cand.size == 0:
+            return DISTANCE_MAX, 0.0
+        s, d = path.project(a.xy[cand])
         ahead = s - self._s_ego
-        lateral = 0.5 * (ego.width + a.width) + 0.3
+        lateral = 0.5 * (ego.width + a.width[cand]) + 0.3
         inpath = (np.abs(d) < lateral) & (ahead > 0) & (ahead < DISTANCE_MAX)
         if not inpath.any():
             return DISTANCE_MAX, 0.0
-        gaps = np.where(inpath, ahead - 0.5 * (ego.length + a.length), np.inf)
-        j = int(np.argmin(gaps))
-        v_front = a.speed[j] * math.cos(a.yaw[j] - path.heading_at(float(s[j])))
-        return float(max(gaps[j], 0.0)), float(ego.speed - v_front)
+        gaps = np.where(inpath, ahead - 0.5 * (ego.length + a.length[cand]), np.inf)
+        k = int(np.argmin(gaps))
+        j = int(cand[k])
+        v_front = a.speed[j] * math.cos(a.yaw[j] - path.heading_at(float(s[k])))
+        return float(max(gaps[k], 0.0)), float(ego.speed - v_front)
 
     def _measure(self, *, collided: bool) -> StepInfo:
         ego, a = self.world.ego, self.world.actors
         hit = bool(collided)
-        if len(a):
-            hit = hit or bool(boxes_overlap(self.ego_box(), a.corners()).any())
+        if len(a) and not hit:
+            # broad phase on bounding circles, then the separating-axis test
+            r = 0.5 * np.hypot(a.length, a.width) + 0.5 * math.hypot(ego.length, ego.width)
+            near = ((a.xy - ego.xy) ** 2).sum(1) < r**2
+            if near.any():
+                corners = box_corners(a.xy[near], a.yaw[near], a.length[near], a.width[near])
+                hit = bool(boxes_overlap(self.ego_box(), corners).any())
         gap, closing = self._path_gap()
         ttc = TTC_MAX if closing <= 1e-6 else float(np.clip(gap / closing, 0.0, TTC_MAX))
         travelled = self._travelled - self._odo0

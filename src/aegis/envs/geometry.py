@@ -79,12 +79,15 @@ class Path:
         if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] != 2:
             raise ValueError(f"Path needs (P>=2, 2) points, got shape {pts.shape!r}")
         keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6])
-        object.__setattr__(self, "points", pts[keep])
-
-    @property
-    def cumlen(self) -> np.ndarray:
-        seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        return np.concatenate([[0.0], np.cumsum(seg)])
+        pts = pts[keep]
+        object.__setattr__(self, "points", pts)
+        a, ab = pts[:-1], np.diff(pts, axis=0)
+        seg_len2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+        object.__setattr__(self, "_a", a)
+        object.__setattr__(self, "_ab", ab)
+        object.__setattr__(self, "_len2", seg_len2)
+        object.__setattr__(self, "_seg", np.sqrt(seg_len2))
+        object.__setattr__(self, "cumlen", np.concatenate([[0.0], np.cumsum(np.sqrt(seg_len2))]))
 
     @property
     def length(self) -> float:
@@ -93,17 +96,14 @@ class Path:
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        a, b = self.points[:-1], self.points[1:]
-        ab = b - a
-        seg_len2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+        a, ab, seg_len2 = self._a, self._ab, self._len2
         ap = xy[:, None, :] - a[None]
         t = np.clip((ap * ab[None]).sum(-1) / seg_len2[None], 0.0, 1.0)
         closest = a[None] + t[..., None] * ab[None]
         dist2 = ((xy[:, None, :] - closest) ** 2).sum(-1)
         k = dist2.argmin(axis=1)
         idx = np.arange(xy.shape[0])
-        seg = np.sqrt(seg_len2)
-        s = self.cumlen[k] + t[idx, k] * seg[k]
+        s = self.cumlen[k] + t[idx, k] * self._seg[k]
         cross = ab[k, 0] * ap[idx, k, 1] - ab[k, 1] * ap[idx, k, 0]
         d = np.sign(cross) * np.sqrt(dist2[idx, k])
         return s, d

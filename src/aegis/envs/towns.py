@@ -30,6 +30,9 @@ FAMILIES = ("car_following", "left_turn", "dos")
 VARIANTS = ("train", "test")
 
 
+#: Bump when the way towns are written or built changes (part of the cache digest).
+BUILD_VERSION = "2"
+
 #: Vehicle and person types shared by every town (part of the cache digest).
 TYPES_XML = """<routes>
   <vType id="ego" vClass="passenger" length="4.5" width="1.8" accel="3.0" decel="8.0"
@@ -85,7 +88,7 @@ class TownSpec:
     meta: dict = field(default_factory=dict, hash=False, compare=False)
 
     def digest(self) -> str:
-        blob = json.dumps(asdict(self), sort_keys=True, default=str) + TYPES_XML
+        blob = json.dumps(asdict(self), sort_keys=True, default=str) + TYPES_XML + BUILD_VERSION
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -394,7 +397,7 @@ def _write_inputs(spec: TownSpec, d: FsPath) -> None:
     for e in spec.edges:
         shape = " ".join(f"{x},{y}" for x, y in e.shape)
         sw = f' sidewalkWidth="{e.sidewalk}"' if e.sidewalk > 0 else ""
-        n = e.lanes + (1 if e.sidewalk > 0 else 0)
+        n = e.lanes  # sidewalkWidth adds the sidewalk lane (index 0) itself
         edg.append(
             f'  <edge id="{e.id}" from="{e.src}" to="{e.dst}" numLanes="{n}" speed="{e.speed}"'
             f' width="{e.lane_width}"{sw} shape="{shape}"/>'
