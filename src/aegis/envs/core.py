@@ -100,8 +100,8 @@ class DrivingCore:
     def reset(self, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         rng = np.random.default_rng(seed)
         self.sim.reset(int(rng.integers(0, 2**31 - 1)))
-        self.static = self.scenario.static_actors()
         self.scenario.populate(self.sim, rng)
+        self.static = self.scenario.static_actors()
         self.sim.step()
         self.steps = 0
         self._read_world()

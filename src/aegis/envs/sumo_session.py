@@ -64,6 +64,7 @@ class SumoSession:
         self.step_length = float(step_length)
         self._started = False
         self._info: dict[str, _Info] = {}
+        self._scripted_speed: dict[str, float] = {}
         self._next_inst = 1
         self.time = 0.0
 
@@ -75,7 +76,6 @@ class SumoSession:
             "--collision.mingap-factor", "0", "--time-to-teleport", "-1",
             "--no-step-log", "true", "--no-warnings", "true", "--begin", "0",
             "--default.action-step-length", str(self.step_length),
-            "--pedestrian.model", "nonInteracting",
         ]
 
     def reset(self, seed: int) -> None:
@@ -93,6 +93,7 @@ class SumoSession:
         else:
             libsumo.load(self._args(seed))
         self._info.clear()
+        self._scripted_speed.clear()
         self._next_inst = 1
         self.time = 0.0
 
@@ -135,6 +136,22 @@ class SumoSession:
         libsumo.person.subscribe(pid, _VEH_VARS)
         self._register(pid, "ped", person=True)
 
+    def add_walker(self, pid: str, edge: str, xy: np.ndarray, yaw: float) -> None:
+        """A pedestrian whose position the scenario scripts with :meth:`move_person`."""
+        libsumo.person.add(pid, edge, pos=0.0, depart=-3, typeID="ped")
+        libsumo.person.appendWaitingStage(pid, 10_000.0)
+        libsumo.person.subscribe(pid, _VEH_VARS)
+        self._register(pid, "ped", person=True)
+        self.move_person(pid, xy, yaw)
+
+    def move_person(self, pid: str, xy: np.ndarray, yaw: float, speed: float = 0.0) -> None:
+        """Place a person at ``xy`` [m] facing ``yaw`` [rad] (mapped to the nearest lane);
+        ``speed`` [m/s] is what the snapshot reports for it (SUMO's own reading of a moved
+        person is a per-step displacement)."""
+        self._scripted_speed[pid] = float(speed)
+        libsumo.person.moveToXY(pid, "", float(xy[0]), float(xy[1]),
+                                angle=90.0 - math.degrees(yaw), keepRoute=2)
+
     def step(self) -> None:
         libsumo.simulationStep()
         self.time += self.step_length
@@ -159,8 +176,8 @@ class SumoSession:
                 if info is None:
                     continue
                 ids.append(vid)
-                rows.append((res[libsumo.VAR_POSITION], res[libsumo.VAR_ANGLE],
-                             res[libsumo.VAR_SPEED], info))
+                speed = self._scripted_speed.get(vid, res[libsumo.VAR_SPEED])
+                rows.append((res[libsumo.VAR_POSITION], res[libsumo.VAR_ANGLE], speed, info))
         if not ids:
             return Actors()
         pos = np.array([r[0] for r in rows], dtype=np.float64)

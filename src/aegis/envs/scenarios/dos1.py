@@ -1,0 +1,73 @@
+"""DOS1 — parked cars: a pedestrian crosses from behind vehicles parked at the kerb."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aegis.envs.geometry import Path
+from aegis.envs.scenarios.dos_common import (
+    DOSScenario,
+    Walker,
+    crossing_path,
+    parked_actor,
+    walk_path,
+)
+from aegis.envs.sumo_session import SumoSession
+from aegis.envs.world import Actors
+
+
+class DOS1(DOSScenario):
+    """Vehicles are parked in the right lane before the mid-block crossing ``M``; the ego
+    drives in the left lane. A pedestrian walks along the right sidewalk (visible early to a
+    driver who looks) and crosses behind the parked cars into the ego's lane.
+    """
+
+    name = "dos1"
+    env_id = "aegis/DOS1-v0"
+    case_seed = 1001
+    ego_lane_index = 2
+
+    def make_case(self, rng: np.random.Generator) -> dict[str, float]:
+        return {
+            "n_parked": int(rng.integers(3, 6)), "spacing": rng.uniform(6.5, 8.5),
+            "parked_offset": rng.uniform(2.5, 5.0), "ego_speed": rng.uniform(6.0, 9.0),
+            "ego_start": rng.uniform(75.0, 105.0), "ped_speed": rng.uniform(1.1, 1.7),
+            "walk": rng.uniform(2.0, 6.0), "timing": rng.uniform(0.98, 1.15),
+        }
+
+    def setup(self) -> None:
+        super().setup()
+        self._cross = crossing_path(self.net, "M")
+
+    def _walk(self) -> Path:
+        p = self.params
+        start, _ = self.lane_point("SM", 0, self._sm_len - p["walk"])
+        return walk_path(start, self._cross, from_east=True)
+
+    def populate(self, sim: SumoSession, rng: np.random.Generator) -> None:
+        super().populate(sim, rng)
+        path = self._walk()
+        self._s_conf, s_on = self.conflict(path)
+        self._ped_time = s_on / self.params["ped_speed"]
+
+    def conflict_s(self) -> float:
+        return self._s_conf
+
+    def hidden_travel_time(self) -> float:
+        return self._ped_time
+
+    def static_actors(self) -> Actors:
+        if not hasattr(self, "params"):
+            return Actors()
+        parts = []
+        for k in range(self.params["n_parked"]):
+            van = k == 0 or k % 2 == 1
+            length = 5.2 if van else 4.5
+            pos = self._sm_len - self.params["parked_offset"] - length / 2 - k * self.params["spacing"]
+            xy, yaw = self.lane_point("SM", 1, pos)
+            parts.append(parked_actor(xy, yaw, 1000 + k, van=van))
+        return Actors.concat(parts)
+
+    def release(self, sim: SumoSession) -> None:
+        self.walker = Walker("ped", self._walk(), self.params["ped_speed"])
+        self.walker.spawn(sim, "SM")
