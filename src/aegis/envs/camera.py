@@ -55,7 +55,13 @@ class CameraSpec:
     def resized(self, width: int, height: int) -> CameraSpec:
         """Same mount and FOV at another image size."""
         return CameraSpec(
-            self.name, self.yaw, width, height, self.hfov, self.mount_height, self.forward,
+            self.name,
+            self.yaw,
+            width,
+            height,
+            self.hfov,
+            self.mount_height,
+            self.forward,
             self.pitch,
         )
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec, rig
-from aegis.envs.geometry import boxes_overlap, box_corners
+from aegis.envs.geometry import box_corners, boxes_overlap
 from aegis.envs.raster import Rasteriser
 from aegis.envs.scenarios.base import Scenario
 from aegis.envs.sumo_scene import scene_for
@@ -52,8 +52,12 @@ class StepInfo:
 
     def as_dict(self) -> dict[str, Any]:
         return {
-            "ttc": self.ttc, "distance": self.distance, "ego_speed": self.ego_speed,
-            "travelled": self.travelled, "collision": self.collision, "goal": self.goal,
+            "ttc": self.ttc,
+            "distance": self.distance,
+            "ego_speed": self.ego_speed,
+            "travelled": self.travelled,
+            "collision": self.collision,
+            "goal": self.goal,
             "reward_terms": dict(self.reward_terms),
         }
 
@@ -71,8 +75,12 @@ class DrivingCore:
     """
 
     def __init__(
-        self, scenario: Scenario, *, size: tuple[int, int] = POLICY_SIZE,
-        attention_size: tuple[int, int] | None = None, instance: bool = False,
+        self,
+        scenario: Scenario,
+        *,
+        size: tuple[int, int] = POLICY_SIZE,
+        attention_size: tuple[int, int] | None = None,
+        instance: bool = False,
         fixed_action: float | None = None,
     ) -> None:
         if fixed_action is not None and not -1.0 <= fixed_action <= 1.0:
@@ -151,8 +159,9 @@ class DrivingCore:
 
     def ego_box(self) -> np.ndarray:
         ego = self.world.ego
-        return box_corners(ego.xy[None], np.array([ego.yaw]), np.array([ego.length]),
-                           np.array([ego.width]))[0]
+        return box_corners(
+            ego.xy[None], np.array([ego.yaw]), np.array([ego.length]), np.array([ego.width])
+        )[0]
 
     def _path_gap(self) -> tuple[float, float]:
         """(bumper gap [m], closing speed [m/s]) to the nearest actor in the ego's path."""
@@ -197,8 +206,7 @@ class DrivingCore:
             r_gap = 0.0
         else:
             r_gap = gap_reward(gap / ego.speed) if ego.speed > 1e-6 else -10.0
-        terms = {"goal": float(goal), "collision": float(hit), "idle": float(stopped),
-                 "gap": r_gap}
+        terms = {"goal": float(goal), "collision": float(hit), "idle": float(stopped), "gap": r_gap}
         return StepInfo(ttc, gap, ego.speed, travelled, hit, goal, terms)
 
     def _observe(self) -> dict[str, np.ndarray]:

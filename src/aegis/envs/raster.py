@@ -100,8 +100,9 @@ class Rasteriser:
         for cls, line, width in self.scene.lines:
             p = np.round(self._world_to_bev(np.asarray(line)) * one).astype(np.int32)
             thick = max(1, round(width / self.res))
-            cv2.polylines(bev, [p], False, int(cls), thickness=thick, lineType=cv2.LINE_8,
-                          shift=_SHIFT)
+            cv2.polylines(
+                bev, [p], False, int(cls), thickness=thick, lineType=cv2.LINE_8, shift=_SHIFT
+            )
         self.bev_raster = bev
         # BEV pixel (col, row, 1) -> world (X, Y, 1)
         self._A = np.array([[self.res, 0.0, xmin], [0.0, -self.res, ymax], [0.0, 0.0, 1.0]])
@@ -179,28 +180,55 @@ class Rasteriser:
         for k, cam in enumerate(self.cameras):
             R, c = cam.pose(ego.xy, ego.yaw)
             self._ground(k, cam, R, c, out[k])
-            self._objects(k, cam, R, c, verts, ctr, cls, inst, out[k],
-                          None if out_i is None else out_i[k], sph)
+            self._objects(
+                k,
+                cam,
+                R,
+                c,
+                verts,
+                ctr,
+                cls,
+                inst,
+                out[k],
+                None if out_i is None else out_i[k],
+                sph,
+            )
         return (out, out_i) if instance else out
 
-    def _ground(self, k: int, cam: CameraSpec, R: np.ndarray, c: np.ndarray, dst: np.ndarray) -> None:
+    def _ground(
+        self, k: int, cam: CameraSpec, R: np.ndarray, c: np.ndarray, dst: np.ndarray
+    ) -> None:
         hw = self._K[k] @ np.stack([R[:, 0], R[:, 1], -R @ c], axis=1)
         h = hw @ self._A
         cv2.warpPerspective(
-            self.bev_raster, h, (cam.width, cam.height), dst=dst, flags=cv2.INTER_NEAREST,
-            borderMode=cv2.BORDER_CONSTANT, borderValue=int(self.scene.background),
+            self.bev_raster,
+            h,
+            (cam.width, cam.height),
+            dst=dst,
+            flags=cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=int(self.scene.background),
         )
         dst[self._sky[k]] = C.SKY
 
     def _objects(
-        self, k: int, cam: CameraSpec, R: np.ndarray, c: np.ndarray, verts: np.ndarray,
-        ctr: np.ndarray, cls: np.ndarray, inst: np.ndarray, dst: np.ndarray,
-        dst_i: np.ndarray | None, sph: np.ndarray,
+        self,
+        k: int,
+        cam: CameraSpec,
+        R: np.ndarray,
+        c: np.ndarray,
+        verts: np.ndarray,
+        ctr: np.ndarray,
+        cls: np.ndarray,
+        inst: np.ndarray,
+        dst: np.ndarray,
+        dst_i: np.ndarray | None,
+        sph: np.ndarray,
     ) -> None:
         if verts.shape[0] == 0:
             return
         Km = self._K[k]
-        fx, cx, fy, cy = Km[0, 0], Km[0, 2], Km[1, 1], Km[1, 2]
+        fx, _cx, _fy, _cy = Km[0, 0], Km[0, 2], Km[1, 1], Km[1, 2]
         # bounding-sphere frustum cull, then exact per-vertex work on the survivors only
         t = -R @ c
         sc = sph[:, :3] @ R.T + t
@@ -237,8 +265,10 @@ class Rasteriser:
             q = h[ip]
             u, v, zz = q[..., 0], q[..., 1], q[..., 2]
             out = (
-                (u < -1.0 * zz).all(1) | (u > (w + 1.0) * zz).all(1)
-                | (v < -1.0 * zz).all(1) | (v > (hh + 1.0) * zz).all(1)
+                (u < -1.0 * zz).all(1)
+                | (u > (w + 1.0) * zz).all(1)
+                | (v < -1.0 * zz).all(1)
+                | (v > (hh + 1.0) * zz).all(1)
             )
             kinv = self._Kinv[k]
             for i in ip[~out]:
@@ -274,7 +304,12 @@ class Rasteriser:
 
     # ------------------------------------------------------------------ debug view
     def bev(
-        self, ego: EgoState, actors: Actors, *, extent: float = 60.0, size: int = 160,
+        self,
+        ego: EgoState,
+        actors: Actors,
+        *,
+        extent: float = 60.0,
+        size: int = 160,
         ego_class: int = C.OTHER,
     ) -> np.ndarray:
         """Bird's-eye debug view centred ahead of the ego, heading up.
@@ -304,8 +339,12 @@ class Rasteriser:
         dst = self._world_to_bev(view_to_world(src))
         M = cv2.getAffineTransform(src.astype(np.float32), dst.astype(np.float32))
         img = cv2.warpAffine(
-            self.bev_raster, M, (size, size), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT, borderValue=int(self.scene.background),
+            self.bev_raster,
+            M,
+            (size, size),
+            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=int(self.scene.background),
         )
 
         def world_to_view(p: np.ndarray) -> np.ndarray:
@@ -321,9 +360,15 @@ class Rasteriser:
             cv2.fillConvexPoly(img, cv2.convexHull(p), int(cls), cv2.LINE_8, _SHIFT)
         boxes = [(actors.corners(), actors.cls)] if len(actors) else []
         ego_box = Actors(
-            ids=["ego"], cls=np.array([ego_class]), inst=np.array([0]), xy=ego.xy[None],
-            yaw=np.array([ego.yaw]), length=np.array([ego.length]), width=np.array([ego.width]),
-            height=np.array([1.5]), speed=np.array([ego.speed]),
+            ids=["ego"],
+            cls=np.array([ego_class]),
+            inst=np.array([0]),
+            xy=ego.xy[None],
+            yaw=np.array([ego.yaw]),
+            length=np.array([ego.length]),
+            width=np.array([ego.width]),
+            height=np.array([1.5]),
+            speed=np.array([ego.speed]),
         )
         boxes.append((ego_box.corners(), ego_box.cls))
         for corners, clss in boxes:

@@ -17,15 +17,23 @@ from aegis.envs.world import Actors
 log = logging.getLogger(__name__)
 
 _VEH_VARS = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED)
-_EGO_VARS = _VEH_VARS + (libsumo.VAR_DISTANCE,)
+_EGO_VARS = (*_VEH_VARS, libsumo.VAR_DISTANCE)
 
 #: vType id → (semantic class, height [m]).
 TYPE_INFO: dict[str, tuple[int, float]] = {
-    "ego": (C.CAR, 1.5), "car": (C.CAR, 1.5), "truck": (C.TRUCK, 3.2), "bus": (C.BUS, 3.0),
+    "ego": (C.CAR, 1.5),
+    "car": (C.CAR, 1.5),
+    "truck": (C.TRUCK, 3.2),
+    "bus": (C.BUS, 3.0),
     "ped": (C.PEDESTRIAN, 1.75),
 }
-_TYPE_SIZE = {"ego": (4.5, 1.8), "car": (4.5, 1.8), "truck": (8.0, 2.5), "bus": (11.0, 2.5),
-              "ped": (0.5, 0.5)}
+_TYPE_SIZE = {
+    "ego": (4.5, 1.8),
+    "car": (4.5, 1.8),
+    "truck": (8.0, 2.5),
+    "bus": (11.0, 2.5),
+    "ped": (0.5, 0.5),
+}
 
 
 @dataclass
@@ -70,12 +78,30 @@ class SumoSession:
 
     def _args(self, seed: int) -> list[str]:
         return [
-            "-n", str(self.town.net), "-r", str(self.town.types),
-            "--step-length", str(self.step_length), "--seed", str(int(seed) % (2**31)),
-            "--collision.action", "warn", "--collision.check-junctions", "true",
-            "--collision.mingap-factor", "0", "--time-to-teleport", "-1",
-            "--no-step-log", "true", "--no-warnings", "true", "--begin", "0",
-            "--default.action-step-length", str(self.step_length),
+            "-n",
+            str(self.town.net),
+            "-r",
+            str(self.town.types),
+            "--step-length",
+            str(self.step_length),
+            "--seed",
+            str(int(seed) % (2**31)),
+            "--collision.action",
+            "warn",
+            "--collision.check-junctions",
+            "true",
+            "--collision.mingap-factor",
+            "0",
+            "--time-to-teleport",
+            "-1",
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--begin",
+            "0",
+            "--default.action-step-length",
+            str(self.step_length),
         ]
 
     def reset(self, seed: int) -> None:
@@ -114,22 +140,37 @@ class SumoSession:
         self._next_inst += 1
 
     def add_vehicle(
-        self, vid: str, route: list[str], *, type_id: str = "car", lane: int = 0,
-        pos: float = 0.0, speed: float = 0.0, speed_mode: int | None = None,
+        self,
+        vid: str,
+        route: list[str],
+        *,
+        type_id: str = "car",
+        lane: int = 0,
+        pos: float = 0.0,
+        speed: float = 0.0,
+        speed_mode: int | None = None,
     ) -> None:
         """Insert a vehicle now on ``route`` (edge ids) at ``lane``/``pos`` [m], ``speed`` [m/s]."""
         rid = f"r_{vid}"
         libsumo.route.add(rid, route)
-        libsumo.vehicle.add(vid, rid, typeID=type_id, depart="now", departLane=str(lane),
-                            departPos=f"{pos:.3f}", departSpeed=f"{max(speed, 0.0):.3f}")
+        libsumo.vehicle.add(
+            vid,
+            rid,
+            typeID=type_id,
+            depart="now",
+            departLane=str(lane),
+            departPos=f"{pos:.3f}",
+            departSpeed=f"{max(speed, 0.0):.3f}",
+        )
         libsumo.vehicle.setLaneChangeMode(vid, 0)
         if speed_mode is not None:
             libsumo.vehicle.setSpeedMode(vid, speed_mode)
         libsumo.vehicle.subscribe(vid, _EGO_VARS if vid == "ego" else _VEH_VARS)
         self._register(vid, type_id, person=False)
 
-    def add_person(self, pid: str, edges: list[str], *, pos: float, arrival: float,
-                   speed: float) -> None:
+    def add_person(
+        self, pid: str, edges: list[str], *, pos: float, arrival: float, speed: float
+    ) -> None:
         """A pedestrian walking ``edges`` from ``pos`` to ``arrival`` [m] at ``speed`` [m/s]."""
         libsumo.person.add(pid, edges[0], pos=pos, depart=-3, typeID="ped")
         libsumo.person.appendWalkingStage(pid, edges, arrivalPos=arrival, speed=speed)
@@ -149,8 +190,9 @@ class SumoSession:
         ``speed`` [m/s] is what the snapshot reports for it (SUMO's own reading of a moved
         person is a per-step displacement)."""
         self._scripted_speed[pid] = float(speed)
-        libsumo.person.moveToXY(pid, "", float(xy[0]), float(xy[1]),
-                                angle=90.0 - math.degrees(yaw), keepRoute=2)
+        libsumo.person.moveToXY(
+            pid, "", float(xy[0]), float(xy[1]), angle=90.0 - math.degrees(yaw), keepRoute=2
+        )
 
     def step(self) -> None:
         libsumo.simulationStep()
@@ -191,7 +233,9 @@ class SumoSession:
             ids=ids,
             cls=np.array([r[3].cls for r in rows], np.int64),
             inst=np.array([r[3].inst for r in rows], np.int64),
-            xy=xy, yaw=yaw, length=length,
+            xy=xy,
+            yaw=yaw,
+            length=length,
             width=np.array([r[3].width for r in rows]),
             height=np.array([r[3].height for r in rows]),
             speed=np.array([r[2] for r in rows], dtype=np.float64),

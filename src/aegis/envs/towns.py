@@ -107,8 +107,12 @@ def _rect(cx: float, cy: float, length: float, width: float, yaw: float) -> tupl
     c, s = np.cos(yaw), np.sin(yaw)
     pts = []
     for fl, fw in ((1, -1), (-1, -1), (-1, 1), (1, 1)):
-        pts.append((round(cx + fl * length / 2 * c - fw * width / 2 * s, 3),
-                    round(cy + fl * length / 2 * s + fw * width / 2 * c, 3)))
+        pts.append(
+            (
+                round(cx + fl * length / 2 * c - fw * width / 2 * s, 3),
+                round(cy + fl * length / 2 * s + fw * width / 2 * c, 3),
+            )
+        )
     return tuple(pts)
 
 
@@ -126,7 +130,7 @@ class _Placer:
         self.polys: list[PolyDef] = []
 
     def clear(self, shape: tuple, margin: float) -> bool:
-        pts = np.asarray(shape + (tuple(np.mean(shape, axis=0)),))
+        pts = np.asarray((*shape, tuple(np.mean(shape, axis=0))))
         for path, half in self.corridors:
             _, d = path.project(pts)
             s, _ = path.project(pts)
@@ -142,8 +146,15 @@ class _Placer:
         return True
 
     def along(
-        self, path: Path, *, side: float, offset: tuple[float, float], spacing: tuple[float, float],
-        kind: str, start: float = 0.0, stop: float | None = None,
+        self,
+        path: Path,
+        *,
+        side: float,
+        offset: tuple[float, float],
+        spacing: tuple[float, float],
+        kind: str,
+        start: float = 0.0,
+        stop: float | None = None,
     ) -> None:
         """Objects of ``kind`` along ``path`` on ``side`` (+1 left, -1 right)."""
         stop = path.length if stop is None else stop
@@ -162,15 +173,20 @@ class _Placer:
             elif kind == "building":
                 depth = r.uniform(8, 14)
                 c = c + nrm * depth / 2
-                self.add("building", _rect(c[0], c[1], r.uniform(8, 16), depth, yaw),
-                         r.uniform(6, 18))
+                self.add(
+                    "building", _rect(c[0], c[1], r.uniform(8, 16), depth, yaw), r.uniform(6, 18)
+                )
             elif kind in ("fence", "guard_rail", "wall", "bridge"):
                 seg = 10.0
                 a, b = path.point_at(s) + nrm * off, path.point_at(s + seg) + nrm * off
                 mid = (a + b) / 2
                 yaw2 = float(np.arctan2(*(b - a)[::-1]))
-                thick, h = {"fence": (0.15, 1.4), "guard_rail": (0.3, 0.8), "wall": (1.0, 4.5),
-                            "bridge": (0.4, 1.1)}[kind]
+                thick, h = {
+                    "fence": (0.15, 1.4),
+                    "guard_rail": (0.3, 0.8),
+                    "wall": (1.0, 4.5),
+                    "bridge": (0.4, 1.1),
+                }[kind]
                 self.add(kind, _rect(mid[0], mid[1], seg, thick, yaw2), h, margin=0.1)
                 s += seg
                 continue
@@ -181,8 +197,9 @@ class _Placer:
             s += self.rng.uniform(*spacing)
 
 
-def _pair(a: str, b: str, pts: list, lanes: int, width: float, speed: float,
-          sidewalk: float) -> list[EdgeDef]:
+def _pair(
+    a: str, b: str, pts: list, lanes: int, width: float, speed: float, sidewalk: float
+) -> list[EdgeDef]:
     shape = tuple((round(x, 3), round(y, 3)) for x, y in pts)
     return [
         EdgeDef(f"{a}{b}", a, b, lanes, width, speed, sidewalk, shape),
@@ -211,25 +228,37 @@ def car_following_town(variant: str) -> TownSpec:
     if variant == "train":
         pl.along(path, side=1, offset=(half + 3, half + 12), spacing=(6, 16), kind="tree")
         pl.along(path, side=-1, offset=(half + 3, half + 12), spacing=(6, 16), kind="tree")
-        pl.along(path, side=-1, offset=(half + 1.5, half + 1.6), spacing=(0, 0), kind="fence",
-                 start=40, stop=260)
+        pl.along(
+            path,
+            side=-1,
+            offset=(half + 1.5, half + 1.6),
+            spacing=(0, 0),
+            kind="fence",
+            start=40,
+            stop=260,
+        )
         pl.along(path, side=1, offset=(half + 2, half + 3), spacing=(3, 8), kind="bush")
         pl.along(path, side=1, offset=(half + 25, half + 40), spacing=(40, 90), kind="building")
         background = "terrain"
     else:
-        pl.along(path, side=1, offset=(half + 1.0, half + 1.1), spacing=(0, 0),
-                 kind="guard_rail")
-        pl.along(path, side=-1, offset=(half + 1.0, half + 1.1), spacing=(0, 0),
-                 kind="guard_rail")
+        pl.along(path, side=1, offset=(half + 1.0, half + 1.1), spacing=(0, 0), kind="guard_rail")
+        pl.along(path, side=-1, offset=(half + 1.0, half + 1.1), spacing=(0, 0), kind="guard_rail")
         pl.along(path, side=1, offset=(half + 4, half + 4.5), spacing=(0, 0), kind="wall")
         pl.along(path, side=-1, offset=(half + 5, half + 20), spacing=(10, 25), kind="tree")
         pl.along(path, side=-1, offset=(half + 3, half + 3.2), spacing=(30, 30), kind="pole")
         background = "ground"
-    nodes = (("A", float(pts[0, 0]), float(pts[0, 1]), "priority"),
-             ("B", float(pts[-1, 0]), float(pts[-1, 1]), "priority"))
+    nodes = (
+        ("A", float(pts[0, 0]), float(pts[0, 1]), "priority"),
+        ("B", float(pts[-1, 0]), float(pts[-1, 1]), "priority"),
+    )
     return TownSpec(
-        name=f"car_following-{variant}", family="car_following", variant=variant, nodes=nodes,
-        edges=tuple(edges), polys=tuple(pl.polys), background=background,
+        name=f"car_following-{variant}",
+        family="car_following",
+        variant=variant,
+        nodes=nodes,
+        edges=tuple(edges),
+        polys=tuple(pl.polys),
+        background=background,
         meta={"lanes": lanes, "lane_width": width, "curve_amplitude": amp},
     )
 
@@ -241,9 +270,20 @@ def _arm_point(angle_deg: float, dist: float) -> tuple[float, float]:
 
 
 def _junction_spec(
-    *, name: str, family: str, variant: str, arms: dict[str, tuple[float, float]], lanes: int,
-    width: float, sidewalk: float, speed: float, tl: bool, mid: tuple[str, float] | None,
-    roadside: dict[str, list[dict]], background: str, seed: int,
+    *,
+    name: str,
+    family: str,
+    variant: str,
+    arms: dict[str, tuple[float, float]],
+    lanes: int,
+    width: float,
+    sidewalk: float,
+    speed: float,
+    tl: bool,
+    mid: tuple[str, float] | None,
+    roadside: dict[str, list[dict]],
+    background: str,
+    seed: int,
     bridge_arm: str | None = None,
 ) -> TownSpec:
     nodes = [("C", 0.0, 0.0, "traffic_light" if tl else "priority")]
@@ -271,12 +311,18 @@ def _junction_spec(
         angle, length = arms[bridge_arm]
         a, b = 0.45 * length, 0.8 * length
         mid_pt = _arm_point(angle, (a + b) / 2)
-        ground.append(PolyDef("water0", "water",
-                              _rect(mid_pt[0], mid_pt[1], 30.0, b - a, np.radians(angle) + np.pi / 2)))
+        ground.append(
+            PolyDef(
+                "water0",
+                "water",
+                _rect(mid_pt[0], mid_pt[1], 30.0, b - a, np.radians(angle) + np.pi / 2),
+            )
+        )
         bpath = Path(np.array([_arm_point(angle, a), _arm_point(angle, b)]))
         for side in (1, -1):
-            pl.along(bpath, side=side, offset=(half + 0.3, half + 0.35), spacing=(0, 0),
-                     kind="bridge")
+            pl.along(
+                bpath, side=side, offset=(half + 0.3, half + 0.35), spacing=(0, 0), kind="bridge"
+            )
         bridge_edges = (f"{bridge_arm}C", f"C{bridge_arm}")
     for arm, (angle, length) in arms.items():
         p = Path(np.array([(0.0, 0.0), _arm_point(angle, length)]))
@@ -286,11 +332,22 @@ def _junction_spec(
             for side in (1, -1):
                 pl.along(p, side=side, kind=kind, **item)
     return TownSpec(
-        name=name, family=family, variant=variant, nodes=tuple(nodes), edges=tuple(edges),
-        crossings=tuple(crossings), polys=tuple(ground + pl.polys), background=background,
+        name=name,
+        family=family,
+        variant=variant,
+        nodes=tuple(nodes),
+        edges=tuple(edges),
+        crossings=tuple(crossings),
+        polys=tuple(ground + pl.polys),
+        background=background,
         bridge_edges=bridge_edges,
-        meta={"lanes": lanes, "lane_width": width, "sidewalk": sidewalk,
-              "arms": {k: list(v) for k, v in arms.items()}, "traffic_light": tl},
+        meta={
+            "lanes": lanes,
+            "lane_width": width,
+            "sidewalk": sidewalk,
+            "arms": {k: list(v) for k, v in arms.items()},
+            "traffic_light": tl,
+        },
     )
 
 
@@ -300,30 +357,80 @@ def left_turn_town(variant: str) -> TownSpec:
     if variant == "train":
         lanes, width, sw = 1, 3.2, 2.0
         arms = {"S": (-90.0, 90.0), "N": (90.0, 110.0), "W": (180.0, 90.0), "E": (0.0, 90.0)}
-        roadside = {"*": [
-            {"kind": "building", "offset": (lanes * width + sw + 2, lanes * width + sw + 4),
-             "spacing": (14, 20), "start": 12},
-            {"kind": "pole", "offset": (lanes * width + sw - 0.4, lanes * width + sw - 0.3),
-             "spacing": (20, 30), "start": 10},
-        ]}
+        roadside = {
+            "*": [
+                {
+                    "kind": "building",
+                    "offset": (lanes * width + sw + 2, lanes * width + sw + 4),
+                    "spacing": (14, 20),
+                    "start": 12,
+                },
+                {
+                    "kind": "pole",
+                    "offset": (lanes * width + sw - 0.4, lanes * width + sw - 0.3),
+                    "spacing": (20, 30),
+                    "start": 10,
+                },
+            ]
+        }
         return _junction_spec(
-            name="left_turn-train", family="left_turn", variant=variant, arms=arms,
-            lanes=lanes, width=width, sidewalk=sw, speed=11.0, tl=False, mid=None,
-            roadside=roadside, background="ground", seed=21)
+            name="left_turn-train",
+            family="left_turn",
+            variant=variant,
+            arms=arms,
+            lanes=lanes,
+            width=width,
+            sidewalk=sw,
+            speed=11.0,
+            tl=False,
+            mid=None,
+            roadside=roadside,
+            background="ground",
+            seed=21,
+        )
     lanes, width, sw = 2, 3.6, 3.0
     arms = {"S": (-90.0, 90.0), "N": (78.0, 110.0), "W": (165.0, 120.0), "E": (-10.0, 90.0)}
     roadside = {
-        "*": [{"kind": "tree", "offset": (lanes * width + sw + 3, lanes * width + sw + 10),
-               "spacing": (8, 14), "start": 15},
-              {"kind": "fence", "offset": (lanes * width + sw + 0.8, lanes * width + sw + 0.9),
-               "spacing": (0, 0), "start": 14, "stop": 45}],
-        "W": [{"kind": "building", "offset": (lanes * width + sw + 2, lanes * width + sw + 5),
-               "spacing": (14, 22), "start": 100}],
+        "*": [
+            {
+                "kind": "tree",
+                "offset": (lanes * width + sw + 3, lanes * width + sw + 10),
+                "spacing": (8, 14),
+                "start": 15,
+            },
+            {
+                "kind": "fence",
+                "offset": (lanes * width + sw + 0.8, lanes * width + sw + 0.9),
+                "spacing": (0, 0),
+                "start": 14,
+                "stop": 45,
+            },
+        ],
+        "W": [
+            {
+                "kind": "building",
+                "offset": (lanes * width + sw + 2, lanes * width + sw + 5),
+                "spacing": (14, 22),
+                "start": 100,
+            }
+        ],
     }
     return _junction_spec(
-        name="left_turn-test", family="left_turn", variant=variant, arms=arms, lanes=lanes,
-        width=width, sidewalk=sw, speed=11.0, tl=False, mid=None, roadside=roadside,
-        background="terrain", seed=22, bridge_arm="W")
+        name="left_turn-test",
+        family="left_turn",
+        variant=variant,
+        arms=arms,
+        lanes=lanes,
+        width=width,
+        sidewalk=sw,
+        speed=11.0,
+        tl=False,
+        mid=None,
+        roadside=roadside,
+        background="terrain",
+        seed=22,
+        bridge_arm="W",
+    )
 
 
 def dos_town(variant: str) -> TownSpec:
@@ -333,30 +440,77 @@ def dos_town(variant: str) -> TownSpec:
     if variant == "train":
         lanes, width, sw = 2, 3.2, 2.5
         arms = {"S": (-90.0, 160.0), "N": (90.0, 90.0), "W": (180.0, 80.0), "E": (0.0, 80.0)}
-        roadside = {"*": [
-            {"kind": "building", "offset": (lanes * width + sw + 1.5, lanes * width + sw + 3),
-             "spacing": (13, 18), "start": 12},
-            {"kind": "pole", "offset": (lanes * width + sw - 0.4, lanes * width + sw - 0.3),
-             "spacing": (18, 25), "start": 8},
-        ]}
+        roadside = {
+            "*": [
+                {
+                    "kind": "building",
+                    "offset": (lanes * width + sw + 1.5, lanes * width + sw + 3),
+                    "spacing": (13, 18),
+                    "start": 12,
+                },
+                {
+                    "kind": "pole",
+                    "offset": (lanes * width + sw - 0.4, lanes * width + sw - 0.3),
+                    "spacing": (18, 25),
+                    "start": 8,
+                },
+            ]
+        }
         return _junction_spec(
-            name="dos-train", family="dos", variant=variant, arms=arms, lanes=lanes,
-            width=width, sidewalk=sw, speed=13.0, tl=True, mid=("S", 30.0), roadside=roadside,
-            background="ground", seed=31)
+            name="dos-train",
+            family="dos",
+            variant=variant,
+            arms=arms,
+            lanes=lanes,
+            width=width,
+            sidewalk=sw,
+            speed=13.0,
+            tl=True,
+            mid=("S", 30.0),
+            roadside=roadside,
+            background="ground",
+            seed=31,
+        )
     lanes, width, sw = 2, 3.5, 3.0
     arms = {"S": (-90.0, 160.0), "N": (95.0, 90.0), "W": (172.0, 80.0), "E": (-8.0, 80.0)}
-    roadside = {"*": [
-        {"kind": "tree", "offset": (lanes * width + sw + 2.5, lanes * width + sw + 8),
-         "spacing": (7, 12), "start": 12},
-        {"kind": "fence", "offset": (lanes * width + sw + 0.6, lanes * width + sw + 0.7),
-         "spacing": (0, 0), "start": 45, "stop": 150},
-        {"kind": "building", "offset": (lanes * width + sw + 12, lanes * width + sw + 16),
-         "spacing": (18, 30), "start": 20},
-    ]}
+    roadside = {
+        "*": [
+            {
+                "kind": "tree",
+                "offset": (lanes * width + sw + 2.5, lanes * width + sw + 8),
+                "spacing": (7, 12),
+                "start": 12,
+            },
+            {
+                "kind": "fence",
+                "offset": (lanes * width + sw + 0.6, lanes * width + sw + 0.7),
+                "spacing": (0, 0),
+                "start": 45,
+                "stop": 150,
+            },
+            {
+                "kind": "building",
+                "offset": (lanes * width + sw + 12, lanes * width + sw + 16),
+                "spacing": (18, 30),
+                "start": 20,
+            },
+        ]
+    }
     return _junction_spec(
-        name="dos-test", family="dos", variant=variant, arms=arms, lanes=lanes, width=width,
-        sidewalk=sw, speed=13.0, tl=True, mid=("S", 30.0), roadside=roadside,
-        background="terrain", seed=32)
+        name="dos-test",
+        family="dos",
+        variant=variant,
+        arms=arms,
+        lanes=lanes,
+        width=width,
+        sidewalk=sw,
+        speed=13.0,
+        tl=True,
+        mid=("S", 30.0),
+        roadside=roadside,
+        background="terrain",
+        seed=32,
+    )
 
 
 _GENERATORS = {"car_following": car_following_town, "left_turn": left_turn_town, "dos": dos_town}
@@ -390,9 +544,11 @@ def _netconvert() -> str:
 
 
 def _write_inputs(spec: TownSpec, d: FsPath) -> None:
-    nod = ["<nodes>"] + [
-        f'  <node id="{i}" x="{x}" y="{y}" type="{t}"/>' for i, x, y, t in spec.nodes
-    ] + ["</nodes>"]
+    nod = (
+        ["<nodes>"]
+        + [f'  <node id="{i}" x="{x}" y="{y}" type="{t}"/>' for i, x, y, t in spec.nodes]
+        + ["</nodes>"]
+    )
     edg = ["<edges>"]
     for e in spec.edges:
         shape = " ".join(f"{x},{y}" for x, y in e.shape)
@@ -403,18 +559,28 @@ def _write_inputs(spec: TownSpec, d: FsPath) -> None:
             f' width="{e.lane_width}"{sw} shape="{shape}"/>'
         )
     edg.append("</edges>")
-    con = ["<connections>"] + [
-        f'  <crossing node="{n}" edges="{" ".join(es)}" priority="true"/>'
-        for n, es in spec.crossings
-    ] + ["</connections>"]
+    con = (
+        ["<connections>"]
+        + [
+            f'  <crossing node="{n}" edges="{" ".join(es)}" priority="true"/>'
+            for n, es in spec.crossings
+        ]
+        + ["</connections>"]
+    )
     add = ["<additional>"]
     for p in spec.polys:
         shape = " ".join(f"{x},{y}" for x, y in p.shape)
-        add.append(f'  <poly id="{p.id}" type="{p.cls}" color="0,0,0" fill="1" '
-                   f'shape="{shape}"><param key="height" value="{p.height}"/></poly>')
+        add.append(
+            f'  <poly id="{p.id}" type="{p.cls}" color="0,0,0" fill="1" '
+            f'shape="{shape}"><param key="height" value="{p.height}"/></poly>'
+        )
     add.append("</additional>")
-    for name, lines in (("town.nod.xml", nod), ("town.edg.xml", edg), ("town.con.xml", con),
-                        ("town.poly.xml", add)):
+    for name, lines in (
+        ("town.nod.xml", nod),
+        ("town.edg.xml", edg),
+        ("town.con.xml", con),
+        ("town.poly.xml", add),
+    ):
         (d / name).write_text("\n".join(lines) + "\n")
     (d / "types.rou.xml").write_text(TYPES_XML)
     (d / "spec.json").write_text(json.dumps(asdict(spec), indent=1, default=str))
@@ -430,15 +596,33 @@ def build_town(spec: TownSpec, *, root: FsPath | None = None) -> TownFiles:
         try:
             _write_inputs(spec, tmp)
             cmd = [
-                _netconvert(), "--node-files", "town.nod.xml", "--edge-files", "town.edg.xml",
-                "--connection-files", "town.con.xml", "--crossings.guess", "--walkingareas",
-                "--no-turnarounds", "true", "--offset.disable-normalization", "true",
-                "--junctions.corner-detail", "5", "--tls.default-type", "static",
-                "--no-warnings", "true", "-o", "town.net.xml",
+                _netconvert(),
+                "--node-files",
+                "town.nod.xml",
+                "--edge-files",
+                "town.edg.xml",
+                "--connection-files",
+                "town.con.xml",
+                "--crossings.guess",
+                "--walkingareas",
+                "--no-turnarounds",
+                "true",
+                "--offset.disable-normalization",
+                "true",
+                "--junctions.corner-detail",
+                "5",
+                "--tls.default-type",
+                "static",
+                "--no-warnings",
+                "true",
+                "-o",
+                "town.net.xml",
             ]
             res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, check=False)
             if res.returncode != 0:
-                raise RuntimeError(f"netconvert failed for town {spec.name!r}: {res.stderr[-2000:]}")
+                raise RuntimeError(
+                    f"netconvert failed for town {spec.name!r}: {res.stderr[-2000:]}"
+                )
             try:
                 os.replace(tmp, out)
             except OSError:  # another process built it first

@@ -85,8 +85,9 @@ class Scenario(ABC):
     rig: ClassVar[str]
     n_cases: ClassVar[int] = 0
 
-    def __init__(self, *, town: str = "train", case: int | None = None,
-                 config: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self, *, town: str = "train", case: int | None = None, config: dict[str, Any] | None = None
+    ) -> None:
         self.config = deep_update(self.default_config(), config or {})
         self.town_variant = town
         self.files: TownFiles = build_town(town_spec(self.family, town))
@@ -154,8 +155,9 @@ class Scenario(ABC):
     def speed_to_action(self, v: float, v_target: float, *, gain: float = 1.5) -> float:
         """Proportional speed tracking to ``v_target`` [m/s]."""
         e = self.config["ego"]
-        return self.accel_to_action(gain * (v_target - v), max_accel=e["max_accel"],
-                                    max_brake=e["max_brake"])
+        return self.accel_to_action(
+            gain * (v_target - v), max_accel=e["max_accel"], max_brake=e["max_brake"]
+        )
 
     def depart_pos(self, s: float) -> float:
         """Lane position on the first edge of arc length ``s`` (front bumper) [m]."""

@@ -26,10 +26,17 @@ class CarFollowing(Scenario):
     def default_config(cls) -> dict[str, Any]:
         cfg = super().default_config()
         cfg.update(
-            time_limit=600, goal_distance=150.0,
-            lead={"max_speed": 8.0, "min_cruise": 3.0, "accel": 1.5,  # [m/s, m/s, m/s²]
-                  "brake": [5.0, 7.5], "brake_prob": 0.5,  # [m/s²], per manoeuvre
-                  "segment": [2.0, 6.0], "initial_gap": [12.0, 25.0]},  # [s], [m]
+            time_limit=600,
+            goal_distance=150.0,
+            lead={
+                "max_speed": 8.0,
+                "min_cruise": 3.0,
+                "accel": 1.5,  # [m/s, m/s, m/s²]
+                "brake": [5.0, 7.5],
+                "brake_prob": 0.5,  # [m/s²], per manoeuvre
+                "segment": [2.0, 6.0],
+                "initial_gap": [12.0, 25.0],
+            },  # [s], [m]
         )
         cfg["reward"]["gap"] = 1.0
         return cfg
@@ -49,10 +56,16 @@ class CarFollowing(Scenario):
         v0 = rng.uniform(3.0, 6.0)
         ego_front = 25.0
         gap = rng.uniform(*lc["initial_gap"])
-        sim.add_vehicle("ego", ["AB"], type_id="ego", lane=0, pos=ego_front, speed=v0,
-                        speed_mode=0)
-        sim.add_vehicle("lead", ["AB"], type_id="car", lane=0, pos=ego_front + gap + 4.5,
-                        speed=v0 + rng.uniform(-1, 1), speed_mode=0)
+        sim.add_vehicle("ego", ["AB"], type_id="ego", lane=0, pos=ego_front, speed=v0, speed_mode=0)
+        sim.add_vehicle(
+            "lead",
+            ["AB"],
+            type_id="car",
+            lane=0,
+            pos=ego_front + gap + 4.5,
+            speed=v0 + rng.uniform(-1, 1),
+            speed_mode=0,
+        )
         self._lead_v = v0
         self._new_manoeuvre()
 
@@ -73,7 +86,9 @@ class CarFollowing(Scenario):
         self._timer -= dt
         if self._timer <= 0:
             self._new_manoeuvre()
-        dv = np.clip(self._target - self._lead_v, -self._rate * dt, self.config["lead"]["accel"] * dt)
+        dv = np.clip(
+            self._target - self._lead_v, -self._rate * dt, self.config["lead"]["accel"] * dt
+        )
         self._lead_v = float(max(self._lead_v + dv, 0.0))
         libsumo.vehicle.setSpeed("lead", self._lead_v)
 

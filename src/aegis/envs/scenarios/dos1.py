@@ -18,8 +18,9 @@ from aegis.envs.world import Actors
 
 class DOS1(DOSScenario):
     """Vehicles are parked in the right lane before the mid-block crossing ``M``; the ego
-    drives in the left lane. A pedestrian walks along the right sidewalk (visible early to a
-    driver who looks) and crosses behind the parked cars into the ego's lane.
+    drives in the left lane. A pedestrian walks along the right sidewalk beyond the parked
+    cars (visible early to a driver who looks), steps onto the crossing where the nearest
+    parked van hides it, and emerges into the ego's lane.
     """
 
     name = "dos1"
@@ -29,10 +30,14 @@ class DOS1(DOSScenario):
 
     def make_case(self, rng: np.random.Generator) -> dict[str, float]:
         return {
-            "n_parked": int(rng.integers(3, 6)), "spacing": rng.uniform(6.5, 8.5),
-            "parked_offset": rng.uniform(2.5, 5.0), "ego_speed": rng.uniform(6.0, 9.0),
-            "ego_start": rng.uniform(75.0, 105.0), "ped_speed": rng.uniform(1.1, 1.7),
-            "walk": rng.uniform(2.0, 6.0), "timing": rng.uniform(0.98, 1.15),
+            "n_parked": int(rng.integers(3, 6)),
+            "spacing": rng.uniform(6.5, 8.5),
+            "parked_offset": rng.uniform(2.5, 5.0),
+            "ego_speed": rng.uniform(6.0, 9.0),
+            "ego_start": rng.uniform(75.0, 105.0),
+            "ped_speed": rng.uniform(1.1, 1.7),
+            "walk": rng.uniform(5.0, 10.0),
+            "timing": rng.uniform(0.98, 1.15),
         }
 
     def setup(self) -> None:
@@ -41,7 +46,7 @@ class DOS1(DOSScenario):
 
     def _walk(self) -> Path:
         p = self.params
-        start, _ = self.lane_point("SM", 0, self._sm_len - p["walk"])
+        start, _ = self.lane_point("MC", 0, p["walk"])
         return walk_path(start, self._cross, from_east=True)
 
     def populate(self, sim: SumoSession, rng: np.random.Generator) -> None:
@@ -63,11 +68,16 @@ class DOS1(DOSScenario):
         for k in range(self.params["n_parked"]):
             van = k == 0 or k % 2 == 1
             length = 5.2 if van else 4.5
-            pos = self._sm_len - self.params["parked_offset"] - length / 2 - k * self.params["spacing"]
+            pos = (
+                self._sm_len
+                - self.params["parked_offset"]
+                - length / 2
+                - k * self.params["spacing"]
+            )
             xy, yaw = self.lane_point("SM", 1, pos)
             parts.append(parked_actor(xy, yaw, 1000 + k, van=van))
         return Actors.concat(parts)
 
     def release(self, sim: SumoSession) -> None:
         self.walker = Walker("ped", self._walk(), self.params["ped_speed"])
-        self.walker.spawn(sim, "SM")
+        self.walker.spawn(sim, "MC")

@@ -22,10 +22,14 @@ class DOS2(DOSScenario):
 
     def make_case(self, rng: np.random.Generator) -> dict[str, float]:
         return {
-            "n_occluders": int(rng.integers(2, 4)), "lead": rng.uniform(6.0, 12.0),
-            "spacing": rng.uniform(9.0, 13.0), "occluder_speed": rng.uniform(0.75, 0.95),
-            "ego_speed": rng.uniform(6.0, 9.0), "ego_start": rng.uniform(85.0, 110.0),
-            "ped_speed": rng.uniform(1.2, 1.8), "walk": rng.uniform(2.0, 6.0),
+            "n_occluders": int(rng.integers(2, 4)),
+            "lead": rng.uniform(6.0, 12.0),
+            "spacing": rng.uniform(9.0, 13.0),
+            "occluder_speed": rng.uniform(0.75, 0.95),
+            "ego_speed": rng.uniform(6.0, 9.0),
+            "ego_start": rng.uniform(85.0, 110.0),
+            "ped_speed": rng.uniform(1.2, 1.8),
+            "walk": rng.uniform(2.0, 6.0),
             "timing": rng.uniform(0.98, 1.15),
         }
 
@@ -58,8 +62,14 @@ class DOS2(DOSScenario):
             if pos > self._sm_len - 3.0:
                 break
             kind = "bus" if k == 0 and p["n_occluders"] == 2 else "car"
-            sim.add_vehicle(f"occ{k}", self.ego_route(), type_id=kind, lane=2, pos=pos,
-                            speed=p["ego_speed"] * p["occluder_speed"])
+            sim.add_vehicle(
+                f"occ{k}",
+                self.ego_route(),
+                type_id=kind,
+                lane=2,
+                pos=pos,
+                speed=p["ego_speed"] * p["occluder_speed"],
+            )
 
     def release(self, sim: SumoSession) -> None:
         self.walker = Walker("ped", self._walk(), self.params["ped_speed"])

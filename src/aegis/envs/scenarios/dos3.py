@@ -23,10 +23,14 @@ class DOS3(DOSScenario):
 
     def make_case(self, rng: np.random.Generator) -> dict[str, float]:
         return {
-            "blocker_bus": int(rng.integers(0, 2)), "blocker_pos": rng.uniform(2.0, 6.0),
-            "hidden_lane": int(rng.integers(1, 3)), "hidden_speed": rng.uniform(7.0, 10.0),
-            "hidden_start": rng.uniform(30.0, 45.0), "ego_speed": rng.uniform(6.0, 9.0),
-            "ego_start": rng.uniform(40.0, 60.0), "timing": rng.uniform(0.98, 1.15),
+            "blocker_bus": int(rng.integers(0, 2)),
+            "blocker_pos": rng.uniform(2.0, 6.0),
+            "hidden_lane": int(rng.integers(1, 3)),
+            "hidden_speed": rng.uniform(7.0, 10.0),
+            "hidden_start": rng.uniform(30.0, 45.0),
+            "ego_speed": rng.uniform(6.0, 9.0),
+            "ego_start": rng.uniform(40.0, 60.0),
+            "timing": rng.uniform(0.98, 1.15),
         }
 
     def setup(self) -> None:
@@ -51,12 +55,26 @@ class DOS3(DOSScenario):
         p = self.params
         kind = "bus" if p["blocker_bus"] else "truck"
         length = 11.0 if kind == "bus" else 8.0
-        sim.add_vehicle("blocker", ["CM", "MS"], type_id=kind, lane=2,
-                        pos=p["blocker_pos"] + length, speed=0.0, speed_mode=0)
+        sim.add_vehicle(
+            "blocker",
+            ["CM", "MS"],
+            type_id=kind,
+            lane=2,
+            pos=p["blocker_pos"] + length,
+            speed=0.0,
+            speed_mode=0,
+        )
         libsumo.vehicle.setSpeed("blocker", 0.0)
 
     def release(self, sim: SumoSession) -> None:
         p = self.params
-        sim.add_vehicle("hidden", ["WC", "CE"], type_id="car", lane=p["hidden_lane"],
-                        pos=self._wc_len - p["hidden_start"], speed=0.0, speed_mode=0)
+        sim.add_vehicle(
+            "hidden",
+            ["WC", "CE"],
+            type_id="car",
+            lane=p["hidden_lane"],
+            pos=self._wc_len - p["hidden_start"],
+            speed=0.0,
+            speed_mode=0,
+        )
         libsumo.vehicle.setSpeed("hidden", p["hidden_speed"])

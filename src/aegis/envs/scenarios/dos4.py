@@ -23,10 +23,14 @@ class DOS4(DOSScenario):
 
     def make_case(self, rng: np.random.Generator) -> dict[str, float]:
         return {
-            "n_queue": int(rng.integers(3, 6)), "gap_min": rng.uniform(1.0, 2.0),
-            "gap_max": rng.uniform(2.5, 5.0), "runner_speed": rng.uniform(8.0, 12.0),
-            "runner_start": rng.uniform(40.0, 60.0), "ego_speed": rng.uniform(6.0, 9.0),
-            "ego_start": rng.uniform(40.0, 60.0), "timing": rng.uniform(0.98, 1.15),
+            "n_queue": int(rng.integers(3, 6)),
+            "gap_min": rng.uniform(1.0, 2.0),
+            "gap_max": rng.uniform(2.5, 5.0),
+            "runner_speed": rng.uniform(8.0, 12.0),
+            "runner_start": rng.uniform(40.0, 60.0),
+            "ego_speed": rng.uniform(6.0, 9.0),
+            "ego_start": rng.uniform(40.0, 60.0),
+            "timing": rng.uniform(0.98, 1.15),
         }
 
     def setup(self) -> None:
@@ -47,12 +51,18 @@ class DOS4(DOSScenario):
         p = self.params
         front = self._ec_len - 1.0
         for k in range(p["n_queue"]):
-            sim.add_vehicle(f"queue{k}", ["EC", "CW"], type_id="car", lane=2, pos=front,
-                            speed=0.0)
+            sim.add_vehicle(f"queue{k}", ["EC", "CW"], type_id="car", lane=2, pos=front, speed=0.0)
             front -= 4.5 + rng.uniform(p["gap_min"], p["gap_max"])
 
     def release(self, sim: SumoSession) -> None:
         p = self.params
-        sim.add_vehicle("runner", ["EC", "CW"], type_id="car", lane=1,
-                        pos=self._ec_len - p["runner_start"], speed=0.0, speed_mode=0)
+        sim.add_vehicle(
+            "runner",
+            ["EC", "CW"],
+            type_id="car",
+            lane=1,
+            pos=self._ec_len - p["runner_start"],
+            speed=0.0,
+            speed_mode=0,
+        )
         libsumo.vehicle.setSpeed("runner", p["runner_speed"])

@@ -41,8 +41,9 @@ class DOSScenario(Scenario):
     case_seed: ClassVar[int]
     ego_lane_index: ClassVar[int] = 1  # 1 = right driving lane, 2 = left
 
-    def __init__(self, *, town: str = "train", case: CaseSpec = "train",
-                 config: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self, *, town: str = "train", case: CaseSpec = "train", config: dict[str, Any] | None = None
+    ) -> None:
         self._case_spec = case
         super().__init__(town=town, case=0 if isinstance(case, str) else case, config=config)
         if isinstance(case, str):
@@ -104,8 +105,15 @@ class DOSScenario(Scenario):
         self.params = dict(self.cases[idx])
         v0 = self.params["ego_speed"]
         start = self._sm_len - self.params["ego_start"]
-        sim.add_vehicle("ego", self.ego_route(), type_id="ego", lane=self.ego_lane(),
-                        pos=start, speed=v0, speed_mode=0)
+        sim.add_vehicle(
+            "ego",
+            self.ego_route(),
+            type_id="ego",
+            lane=self.ego_lane(),
+            pos=start,
+            speed=v0,
+            speed_mode=0,
+        )
         self._triggered = False
         self.walker = None
         self.place(sim, rng)
@@ -191,10 +199,17 @@ class Walker:
 def parked_actor(xy: np.ndarray, yaw: float, inst: int, *, van: bool) -> Actors:
     """One static parked vehicle (class car; vans are taller)."""
     length, width, height = (5.2, 2.0, 2.2) if van else (4.5, 1.8, 1.5)
-    return Actors(ids=[f"parked{inst}"], cls=np.array([C.CAR]), inst=np.array([inst]),
-                  xy=np.asarray(xy, dtype=np.float64)[None], yaw=np.array([yaw]),
-                  length=np.array([length]), width=np.array([width]),
-                  height=np.array([height]), speed=np.zeros(1))
+    return Actors(
+        ids=[f"parked{inst}"],
+        cls=np.array([C.CAR]),
+        inst=np.array([inst]),
+        xy=np.asarray(xy, dtype=np.float64)[None],
+        yaw=np.array([yaw]),
+        length=np.array([length]),
+        width=np.array([width]),
+        height=np.array([height]),
+        speed=np.zeros(1),
+    )
 
 
 def crossing_path(net, node: str) -> Path:
@@ -213,5 +228,14 @@ def walk_path(start: np.ndarray, cross: Path, *, from_east: bool) -> Path:
     return Path(np.stack([start, a, b]))
 
 
-__all__ = ["EVAL_CASES", "N_CASES", "TRAIN_CASES", "DOSScenario", "Walker", "crossing_path",
-           "parked_actor", "route_path", "walk_path"]
+__all__ = [
+    "EVAL_CASES",
+    "N_CASES",
+    "TRAIN_CASES",
+    "DOSScenario",
+    "Walker",
+    "crossing_path",
+    "parked_actor",
+    "route_path",
+    "walk_path",
+]

@@ -29,10 +29,16 @@ class LeftTurn(Scenario):
         cfg = super().default_config()
         cfg.update(
             time_limit=300,
-            oncoming={"speed": [3.0, 5.0], "platoon": [2, 4], "headway": [1.5, 2.2],
-                      "gap": [6.0, 10.0], "first_arrival": [1.0, 4.0]},
+            oncoming={
+                "speed": [3.0, 5.0],
+                "platoon": [2, 4],
+                "headway": [1.5, 2.2],
+                "gap": [6.0, 10.0],
+                "first_arrival": [1.0, 4.0],
+            },
             # [m/s], [vehicles], [s], [s], first vehicle at the conflict point [s]
-            start_distance=[14.0, 22.0], start_speed=[0.0, 3.0],  # before the junction [m, m/s]
+            start_distance=[14.0, 22.0],
+            start_speed=[0.0, 3.0],  # before the junction [m, m/s]
             goal_after=12.0,  # [m] into the exit edge
         )
         return cfg
@@ -45,9 +51,11 @@ class LeftTurn(Scenario):
 
     def setup(self) -> None:
         edge = self.net.getEdge("NC")
-        self._on_lanes = [ln.getIndex() for ln in edge.getLanes()
-                          if "pedestrian" not in ln.getPermissions() or
-                          len(ln.getPermissions()) > 1]
+        self._on_lanes = [
+            ln.getIndex()
+            for ln in edge.getLanes()
+            if "pedestrian" not in ln.getPermissions() or len(ln.getPermissions()) > 1
+        ]
         self._on_paths = {}
         self._conflicts = {}
         for lane in self._on_lanes:
@@ -56,8 +64,10 @@ class LeftTurn(Scenario):
             hit = polyline_intersection(self.path.points, p.points)
             if hit is None:
                 raise RuntimeError(f"left-turn path does not cross oncoming lane {lane}")
-            self._conflicts[lane] = (float(self.path.project(hit[None])[0][0]),
-                                     float(p.project(hit[None])[0][0]))
+            self._conflicts[lane] = (
+                float(self.path.project(hit[None])[0][0]),
+                float(p.project(hit[None])[0][0]),
+            )
         exit_lane = self.net.getEdge("CW").getLanes()[self.path_lanes[-1]]
         shape = np.asarray(exit_lane.getShape())
         from aegis.envs.geometry import Path
@@ -74,8 +84,15 @@ class LeftTurn(Scenario):
         oc = c["oncoming"]
         sc_len = self.net.getEdge("SC").getLength()
         pos = sc_len - rng.uniform(*c["start_distance"])
-        sim.add_vehicle("ego", self.ego_route(), type_id="ego", lane=self.ego_lane(), pos=pos,
-                        speed=rng.uniform(*c["start_speed"]), speed_mode=0)
+        sim.add_vehicle(
+            "ego",
+            self.ego_route(),
+            type_id="ego",
+            lane=self.ego_lane(),
+            pos=pos,
+            speed=rng.uniform(*c["start_speed"]),
+            speed_mode=0,
+        )
         v = float(rng.uniform(*oc["speed"]))
         horizon = c["time_limit"] * c["step_length"]
         # one stream (each platoon in a random lane), timed so that its first vehicle meets a
@@ -107,8 +124,9 @@ class LeftTurn(Scenario):
         self._n += 1
         # depart at 0 m/s (SUMO's insertion check refuses fast departures near a junction),
         # then speed mode 0 applies the stream speed from the first step on
-        sim.add_vehicle(vid, ["NC", "CS"], type_id="car", lane=lane, pos=front, speed=0.0,
-                        speed_mode=0)
+        sim.add_vehicle(
+            vid, ["NC", "CS"], type_id="car", lane=lane, pos=front, speed=0.0, speed_mode=0
+        )
         import libsumo
 
         libsumo.vehicle.setSpeed(vid, self._v_on)

@@ -1,0 +1,133 @@
+"""TorchRL interface: an :class:`~torchrl.envs.EnvBase` with complete specs.
+
+Keys of every step: ``pixels`` (uint8 class ids, (n_cameras, 45, 80)), ``ttc`` [s],
+``ego_speed`` [m/s], ``distance`` [m], ``travelled`` [m], ``collision``, ``goal``, and the
+reward terms under ``("reward_terms", name)``; plus ``reward``, ``done``, ``terminated``,
+``truncated``. ``attention_pixels`` (72×128) is added with ``attention=True``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from aegis.envs import classes as C
+from aegis.envs.core import ATTENTION_SIZE, DISTANCE_MAX, POLICY_SIZE, TTC_MAX, DrivingCore
+from aegis.envs.scenarios import make_scenario
+
+REWARD_TERMS = ("goal", "collision", "idle", "gap")
+
+
+class AegisEnv(EnvBase):
+    """A scenario as a TorchRL environment (unbatched; one per process — use
+    ``ParallelEnv`` or multi-process collectors for more).
+
+    Args:
+        scenario: scenario name.
+        town: ``"train"`` or ``"test"``.
+        case: DOS case index or ``"train"`` / ``"eval"``.
+        config: scenario config overrides.
+        fixed_action: replace actions by this value (fixed-action evaluation).
+        attention: also emit ``attention_pixels`` at 72×128.
+        device: torch device of the emitted tensors.
+    """
+
+    def __init__(
+        self,
+        scenario: str = "left_turn",
+        *,
+        town: str = "train",
+        case: int | str | None = None,
+        config: dict[str, Any] | None = None,
+        fixed_action: float | None = None,
+        attention: bool = False,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        super().__init__(device=device, batch_size=torch.Size([]))
+        self.scenario_name = scenario
+        self.scenario = make_scenario(scenario, town=town, case=case, config=config)
+        self.core = DrivingCore(
+            self.scenario,
+            fixed_action=fixed_action,
+            attention_size=ATTENTION_SIZE if attention else None,
+        )
+        self.attention = attention
+        n = len(self.core.cameras)
+        f32 = torch.float32
+        obs = {
+            "pixels": Bounded(0, C.NUM_CLASSES - 1, (n, *POLICY_SIZE), dtype=torch.uint8),
+            "ttc": Bounded(0.0, TTC_MAX, (1,), dtype=f32),
+            "ego_speed": Unbounded((1,), dtype=f32),
+            "distance": Bounded(0.0, DISTANCE_MAX, (1,), dtype=f32),
+            "travelled": Unbounded((1,), dtype=f32),
+            "collision": Categorical(2, (1,), dtype=torch.bool),
+            "goal": Categorical(2, (1,), dtype=torch.bool),
+            "reward_terms": Composite({k: Unbounded((1,), dtype=f32) for k in REWARD_TERMS}),
+        }
+        if attention:
+            obs["attention_pixels"] = Bounded(
+                0, C.NUM_CLASSES - 1, (n, *ATTENTION_SIZE), dtype=torch.uint8
+            )
+        self.observation_spec = Composite(obs)
+        self.action_spec = Bounded(-1.0, 1.0, (1,), dtype=f32)
+        self.reward_spec = Unbounded((1,), dtype=f32)
+        self.done_spec = Composite(
+            done=Categorical(2, (1,), dtype=torch.bool),
+            terminated=Categorical(2, (1,), dtype=torch.bool),
+            truncated=Categorical(2, (1,), dtype=torch.bool),
+        )
+        self._rng = np.random.default_rng()
+
+    def _obs_td(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
+        dev = self.device
+        out = {
+            "pixels": torch.from_numpy(obs["pixels"]).to(dev),
+            "ttc": torch.tensor([info["ttc"]], dtype=torch.float32, device=dev),
+            "ego_speed": torch.tensor([info["ego_speed"]], dtype=torch.float32, device=dev),
+            "distance": torch.tensor(
+                [min(info["distance"], DISTANCE_MAX)], dtype=torch.float32, device=dev
+            ),
+            "travelled": torch.tensor([info["travelled"]], dtype=torch.float32, device=dev),
+            "collision": torch.tensor([info["collision"]], dtype=torch.bool, device=dev),
+            "goal": torch.tensor([info["goal"]], dtype=torch.bool, device=dev),
+            "reward_terms": {
+                k: torch.tensor([info["reward_terms"][k]], dtype=torch.float32, device=dev)
+                for k in REWARD_TERMS
+            },
+        }
+        if self.attention:
+            out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(dev)
+        return out
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        obs, info = self.core.reset(int(self._rng.integers(0, 2**31 - 1)))
+        d = self._obs_td(obs, info)
+        false = torch.zeros(1, dtype=torch.bool, device=self.device)
+        d.update(done=false, terminated=false.clone(), truncated=false.clone())
+        return TensorDict(d, batch_size=[], device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = float(tensordict.get("action").reshape(-1)[0])
+        obs, reward, terminated, truncated, info = self.core.step(action)
+        d = self._obs_td(obs, info)
+        dev = self.device
+        d["reward"] = torch.tensor([reward], dtype=torch.float32, device=dev)
+        d["terminated"] = torch.tensor([terminated], dtype=torch.bool, device=dev)
+        d["truncated"] = torch.tensor([truncated], dtype=torch.bool, device=dev)
+        d["done"] = torch.tensor([terminated or truncated], dtype=torch.bool, device=dev)
+        return TensorDict(d, batch_size=[], device=dev)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.core.close()
+        try:
+            super().close(raise_if_closed=raise_if_closed)
+        except TypeError:  # older signature
+            super().close()

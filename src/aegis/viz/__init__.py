@@ -1,0 +1,1 @@
+"""Overlays, frames and videos a person can look at."""

@@ -1,0 +1,52 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aegis.envs.geometry import Path, box_corners, boxes_overlap, polyline_intersection
+
+
+def test_boxes_overlap_and_separation():
+    ego = box_corners(np.zeros((1, 2)), np.zeros(1), np.array([4.0]), np.array([2.0]))[0]
+    others = box_corners(
+        np.array([[3.0, 0.0], [5.0, 0.0], [0.0, 2.5], [2.9, 1.9]]),
+        np.array([0.0, 0.0, 0.0, np.pi / 4]),
+        np.array([2.0, 2.0, 2.0, 1.0]),
+        np.array([2.0, 2.0, 2.0, 1.0]),
+    )
+    assert boxes_overlap(ego, others).tolist() == [True, False, False, False]
+
+
+def test_rotated_box_overlap_found_by_separating_axis():
+    ego = box_corners(np.zeros((1, 2)), np.zeros(1), np.array([4.0]), np.array([2.0]))[0]
+    diag = box_corners(
+        np.array([[2.6, 1.6]]), np.array([np.pi / 4]), np.array([2.0]), np.array([0.5])
+    )
+    assert boxes_overlap(ego, diag).tolist() == [True]
+
+
+def test_path_projection_signed_offset_and_arc_length():
+    p = Path(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))
+    s, d = p.project(np.array([[5.0, 1.0], [11.0, 5.0], [5.0, -2.0]]))
+    np.testing.assert_allclose(s, [5.0, 15.0, 5.0])
+    np.testing.assert_allclose(d, [1.0, -1.0, -2.0])
+    np.testing.assert_allclose(p.point_at(12.0), [10.0, 2.0])
+    assert p.length == pytest.approx(20.0)
+
+
+def test_path_rejects_degenerate_input():
+    with pytest.raises(ValueError, match="Path needs"):
+        Path(np.zeros((1, 2)))
+
+
+def test_polyline_intersection():
+    hit = polyline_intersection(
+        np.array([[0.0, -5.0], [0.0, 5.0]]), np.array([[-5.0, 1.0], [5.0, 1.0]])
+    )
+    np.testing.assert_allclose(hit, [0.0, 1.0])
+    assert (
+        polyline_intersection(
+            np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 1.0], [1.0, 1.0]])
+        )
+        is None
+    )
