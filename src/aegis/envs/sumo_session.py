@@ -215,7 +215,9 @@ class SumoSession:
                 if vid == "ego" or not res:
                     continue
                 info = self._info.get(vid)
-                if info is None:
+                pos = res[libsumo.VAR_POSITION]
+                # not yet placed: SUMO reports INVALID_DOUBLE_VALUE (-2**30)
+                if info is None or abs(pos[0]) > 1e8:
                     continue
                 ids.append(vid)
                 speed = self._scripted_speed.get(vid, res[libsumo.VAR_SPEED])
