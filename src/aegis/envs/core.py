@@ -155,7 +155,10 @@ class DrivingCore:
         actors = Actors.concat([self.sim.actors(), self.static])
         self.world = WorldSnapshot(self.sim.time, ego, actors)
         self._travelled = float(res[libsumo.VAR_DISTANCE])
-        self._s_ego = float(self.scenario.path.project(xy[None])[0][0])
+        if self.steps == 0:
+            self._s_ego = float(self.scenario.path.project(xy[None])[0][0])
+        else:
+            self._s_ego = self.scenario.path.project_near(xy, self._s_ego)
 
     def ego_box(self) -> np.ndarray:
         ego = self.world.ego

@@ -96,16 +96,35 @@ class Path:
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        a, ab, seg_len2 = self._a, self._ab, self._len2
-        ap = xy[:, None, :] - a[None]
-        t = np.clip((ap * ab[None]).sum(-1) / seg_len2[None], 0.0, 1.0)
-        closest = a[None] + t[..., None] * ab[None]
-        dist2 = ((xy[:, None, :] - closest) ** 2).sum(-1)
-        k = dist2.argmin(axis=1)
+        return self._project(xy, self._a, self._ab, self._len2, self.cumlen[:-1], self._seg)
+
+    def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
+        """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``."""
+        cl = self.cumlen
+        lo = max(int(np.searchsorted(cl, s_hint - window)) - 1, 0)
+        hi = min(int(np.searchsorted(cl, s_hint + window)) + 1, len(cl) - 1)
+        sl = slice(lo, hi)
+        s, _ = self._project(
+            np.asarray(xy, dtype=np.float64).reshape(1, 2),
+            self._a[sl],
+            self._ab[sl],
+            self._len2[sl],
+            cl[:-1][sl],
+            self._seg[sl],
+        )
+        return float(s[0])
+
+    @staticmethod
+    def _project(xy, a, ab, len2, s0, seg) -> tuple[np.ndarray, np.ndarray]:
+        ap = xy[:, None, :] - a[None]  # (P, S, 2)
+        t = np.clip((ap[..., 0] * ab[:, 0] + ap[..., 1] * ab[:, 1]) / len2, 0.0, 1.0)
+        ex = ap[..., 0] - t * ab[:, 0]
+        ey = ap[..., 1] - t * ab[:, 1]
+        k = (ex * ex + ey * ey).argmin(axis=1)
         idx = np.arange(xy.shape[0])
-        s = self.cumlen[k] + t[idx, k] * self._seg[k]
+        s = s0[k] + t[idx, k] * seg[k]
         cross = ab[k, 0] * ap[idx, k, 1] - ab[k, 1] * ap[idx, k, 0]
-        d = np.sign(cross) * np.sqrt(dist2[idx, k])
+        d = np.copysign(np.hypot(ex[idx, k], ey[idx, k]), cross)
         return s, d
 
     def point_at(self, s: float | np.ndarray) -> np.ndarray:

@@ -1,4 +1,7 @@
-"""Look at a scenario: ``python -m aegis.envs.preview --scenario dos1 --town test --out preview.mp4``.
+"""Look at a scenario as a person would.
+
+    python -m aegis.envs.preview --scenario dos1 --town test --out preview.mp4
+
 
 Writes a video (``.mp4``/``.avi``) or a PNG strip of palette-coloured policy cameras beside the
 bird's-eye view, driven by the scenario's scripted driver (or a fixed throttle).

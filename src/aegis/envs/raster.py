@@ -69,6 +69,9 @@ class Rasteriser:
             raise ValueError(f"all cameras of a rig must share one image size, got {sizes!r}")
         if bev_resolution <= 0:
             raise ValueError(f"bev_resolution must be > 0 m/px, got {bev_resolution!r}")
+        # the images are tiny: OpenCV's thread pool costs more than it saves (and contends
+        # with torch's threads in training processes), so the rasteriser runs single-threaded
+        cv2.setNumThreads(1)
         self.scene = scene
         self.cameras = list(cameras)
         self.max_range = float(max_range)
@@ -282,12 +285,31 @@ class Rasteriser:
             return
         ids = np.array([i for i, _ in items])
         dist = ((ctr[ids] - c[None, :2]) ** 2).sum(1)
-        for j in np.argsort(-dist, kind="stable"):
+        # far → near; consecutive objects of one class and instance share one fillPoly call
+        # (same colour, so their order within the run does not matter)
+        run: list[np.ndarray] = []
+        run_key = None
+        for j in np.argsort(-dist, kind="stable").tolist():
             i, pts = items[j]
-            poly = cv2.convexHull(pts)
-            cv2.fillConvexPoly(dst, poly, int(cls[i]), cv2.LINE_8, _SHIFT)
+            key = (int(cls[i]), int(inst[i]))
+            if key != run_key and run:
+                self._fill(dst, dst_i, run, run_key)
+                run = []
+            run_key = key
+            run.append(cv2.convexHull(pts))
+        if run:
+            self._fill(dst, dst_i, run, run_key)
+
+    @staticmethod
+    def _fill(dst: np.ndarray, dst_i: np.ndarray | None, polys: list, key: tuple) -> None:
+        if len(polys) == 1:
+            cv2.fillConvexPoly(dst, polys[0], key[0], cv2.LINE_8, _SHIFT)
             if dst_i is not None:
-                cv2.fillConvexPoly(dst_i, poly, int(inst[i]), cv2.LINE_8, _SHIFT)
+                cv2.fillConvexPoly(dst_i, polys[0], key[1], cv2.LINE_8, _SHIFT)
+            return
+        cv2.fillPoly(dst, polys, key[0], cv2.LINE_8, _SHIFT)
+        if dst_i is not None:
+            cv2.fillPoly(dst_i, polys, key[1], cv2.LINE_8, _SHIFT)
 
     @staticmethod
     def _clip_near(p: np.ndarray) -> np.ndarray:

@@ -210,37 +210,37 @@ class SumoSession:
         veh = libsumo.vehicle.getAllSubscriptionResults()
         per = libsumo.person.getAllSubscriptionResults()
         ids, rows = [], []
+        P, A, V = libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED
         for table in (veh, per):
             for vid, res in table.items():
-                if vid == "ego" or not res:
-                    continue
                 info = self._info.get(vid)
-                pos = res[libsumo.VAR_POSITION]
-                # not yet placed: SUMO reports INVALID_DOUBLE_VALUE (-2**30)
-                if info is None or abs(pos[0]) > 1e8:
+                if info is None or vid == "ego" or not res:
                     continue
+                x, y = res[P]
+                if abs(x) > 1e8:  # not yet placed: SUMO's INVALID_DOUBLE_VALUE (-2**30)
+                    continue
+                yaw = math.radians(90.0 - res[A])
+                if not info.person:  # SUMO reports vehicles by their front bumper
+                    x -= 0.5 * info.length * math.cos(yaw)
+                    y -= 0.5 * info.length * math.sin(yaw)
+                speed = self._scripted_speed.get(vid, res[V])
                 ids.append(vid)
-                speed = self._scripted_speed.get(vid, res[libsumo.VAR_SPEED])
-                rows.append((res[libsumo.VAR_POSITION], res[libsumo.VAR_ANGLE], speed, info))
+                rows.append(
+                    (x, y, yaw, speed, info.length, info.width, info.height, info.cls, info.inst)
+                )
         if not ids:
             return Actors()
-        pos = np.array([r[0] for r in rows], dtype=np.float64)
-        yaw = np.radians(90.0 - np.array([r[1] for r in rows], dtype=np.float64))
-        length = np.array([r[3].length for r in rows])
-        person = np.array([r[3].person for r in rows])
-        # SUMO reports vehicles by their front bumper; persons by their centre
-        back = np.where(person, 0.0, 0.5 * length)
-        xy = pos - back[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+        m = np.array(rows, dtype=np.float64)
         return Actors(
             ids=ids,
-            cls=np.array([r[3].cls for r in rows], np.int64),
-            inst=np.array([r[3].inst for r in rows], np.int64),
-            xy=xy,
-            yaw=yaw,
-            length=length,
-            width=np.array([r[3].width for r in rows]),
-            height=np.array([r[3].height for r in rows]),
-            speed=np.array([r[2] for r in rows], dtype=np.float64),
+            cls=m[:, 7].astype(np.int64),
+            inst=m[:, 8].astype(np.int64),
+            xy=m[:, :2],
+            yaw=m[:, 2],
+            length=m[:, 4],
+            width=m[:, 5],
+            height=m[:, 6],
+            speed=m[:, 3],
         )
 
     def ego_collided(self) -> bool:

@@ -83,25 +83,33 @@ class AegisEnv(EnvBase):
         )
         self._rng = np.random.default_rng()
 
+    _SCALARS = ("ttc", "ego_speed", "distance", "travelled")
+
     def _obs_td(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
-        dev = self.device
-        out = {
-            "pixels": torch.from_numpy(obs["pixels"]).to(dev),
-            "ttc": torch.tensor([info["ttc"]], dtype=torch.float32, device=dev),
-            "ego_speed": torch.tensor([info["ego_speed"]], dtype=torch.float32, device=dev),
-            "distance": torch.tensor(
-                [min(info["distance"], DISTANCE_MAX)], dtype=torch.float32, device=dev
-            ),
-            "travelled": torch.tensor([info["travelled"]], dtype=torch.float32, device=dev),
-            "collision": torch.tensor([info["collision"]], dtype=torch.bool, device=dev),
-            "goal": torch.tensor([info["goal"]], dtype=torch.bool, device=dev),
-            "reward_terms": {
-                k: torch.tensor([info["reward_terms"][k]], dtype=torch.float32, device=dev)
-                for k in REWARD_TERMS
-            },
-        }
+        # one numpy vector → one tensor, then views: far cheaper than a tensor per scalar
+        terms = info["reward_terms"]
+        vec = torch.from_numpy(
+            np.array(
+                [
+                    info["ttc"],
+                    info["ego_speed"],
+                    min(info["distance"], DISTANCE_MAX),
+                    info["travelled"],
+                    *(terms[k] for k in REWARD_TERMS),
+                ],
+                dtype=np.float32,
+            )
+        ).to(self.device)
+        flags = torch.tensor(
+            [[info["collision"]], [info["goal"]]], dtype=torch.bool, device=self.device
+        )
+        out: dict[str, Any] = {k: vec[i : i + 1] for i, k in enumerate(self._SCALARS)}
+        n = len(self._SCALARS)
+        out["reward_terms"] = {k: vec[n + i : n + i + 1] for i, k in enumerate(REWARD_TERMS)}
+        out["pixels"] = torch.from_numpy(obs["pixels"]).to(self.device)
+        out["collision"], out["goal"] = flags[0], flags[1]
         if self.attention:
-            out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(dev)
+            out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(self.device)
         return out
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -117,9 +125,10 @@ class AegisEnv(EnvBase):
         d = self._obs_td(obs, info)
         dev = self.device
         d["reward"] = torch.tensor([reward], dtype=torch.float32, device=dev)
-        d["terminated"] = torch.tensor([terminated], dtype=torch.bool, device=dev)
-        d["truncated"] = torch.tensor([truncated], dtype=torch.bool, device=dev)
-        d["done"] = torch.tensor([terminated or truncated], dtype=torch.bool, device=dev)
+        flags = torch.tensor(
+            [[terminated], [truncated], [terminated or truncated]], dtype=torch.bool, device=dev
+        )
+        d["terminated"], d["truncated"], d["done"] = flags[0], flags[1], flags[2]
         return TensorDict(d, batch_size=[], device=dev)
 
     def _set_seed(self, seed: int | None) -> None:

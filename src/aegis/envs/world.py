@@ -76,8 +76,12 @@ class Actors:
         return len(self.ids)
 
     def corners(self) -> np.ndarray:
-        """Footprint corners ``(A, 4, 2)`` [m]."""
-        return box_corners(self.xy, self.yaw, self.length, self.width)
+        """Footprint corners ``(A, 4, 2)`` [m] (computed once per snapshot)."""
+        c = self.__dict__.get("_corners")
+        if c is None:
+            c = box_corners(self.xy, self.yaw, self.length, self.width)
+            self.__dict__["_corners"] = c
+        return c
 
     def index(self, actor_id: str) -> int:
         return self.ids.index(actor_id)
@@ -87,6 +91,8 @@ class Actors:
         parts = [p for p in parts if len(p)]
         if not parts:
             return Actors()
+        if len(parts) == 1:
+            return parts[0]
         return Actors(
             ids=[i for p in parts for i in p.ids],
             **{
