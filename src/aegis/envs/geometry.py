@@ -5,9 +5,14 @@ All coordinates are world metres [m], angles radians counter-clockwise from +x.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+
+_SF = np.array([1.0, -1.0, -1.0, 1.0])
+_SL = np.array([-1.0, -1.0, 1.0, 1.0])
 
 
 def box_corners(
@@ -27,12 +32,12 @@ def box_corners(
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     c, s = np.cos(yaw), np.sin(yaw)
     hl, hw = 0.5 * np.asarray(length), 0.5 * np.asarray(width)
-    fwd = np.stack([c, s], axis=-1) * hl[..., None]
-    left = np.stack([-s, c], axis=-1) * hw[..., None]
-    ctr = xy[:, None, :]
-    signs_f = np.array([1.0, -1.0, -1.0, 1.0])[None, :, None]
-    signs_l = np.array([-1.0, -1.0, 1.0, 1.0])[None, :, None]
-    return ctr + signs_f * fwd[:, None, :] + signs_l * left[:, None, :]
+    f = hl[:, None] * _SF  # along the heading
+    lft = hw[:, None] * _SL  # across
+    out = np.empty((xy.shape[0], 4, 2))
+    out[..., 0] = xy[:, :1] + c[:, None] * f - s[:, None] * lft
+    out[..., 1] = xy[:, 1:] + s[:, None] * f + c[:, None] * lft
+    return out
 
 
 def _project(poly: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,20 +104,28 @@ class Path:
         return self._project(xy, self._a, self._ab, self._len2, self.cumlen[:-1], self._seg)
 
     def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
-        """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``."""
+        """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``
+        (pure Python: for one point this beats the vectorised search)."""
         cl = self.cumlen
-        lo = max(int(np.searchsorted(cl, s_hint - window)) - 1, 0)
-        hi = min(int(np.searchsorted(cl, s_hint + window)) + 1, len(cl) - 1)
-        sl = slice(lo, hi)
-        s, _ = self._project(
-            np.asarray(xy, dtype=np.float64).reshape(1, 2),
-            self._a[sl],
-            self._ab[sl],
-            self._len2[sl],
-            cl[:-1][sl],
-            self._seg[sl],
-        )
-        return float(s[0])
+        k0 = int(np.searchsorted(cl, s_hint)) - 1
+        px, py = float(xy[0]), float(xy[1])
+        best, best_s = math.inf, s_hint
+        a, ab, len2 = self._a, self._ab, self._len2
+        n = len(a)
+        k = max(k0, 0)
+        # walk backwards and forwards from the hint until past the window
+        for step in (-1, 1):
+            j = k if step == 1 else k - 1
+            while 0 <= j < n and abs(cl[j] - s_hint) <= window + self._seg[j]:
+                ax, ay = a[j]
+                bx, by = ab[j]
+                t = min(max(((px - ax) * bx + (py - ay) * by) / len2[j], 0.0), 1.0)
+                ex, ey = px - ax - t * bx, py - ay - t * by
+                d2 = ex * ex + ey * ey
+                if d2 < best:
+                    best, best_s = d2, cl[j] + t * self._seg[j]
+                j += step
+        return float(best_s)
 
     @staticmethod
     def _project(xy, a, ab, len2, s0, seg) -> tuple[np.ndarray, np.ndarray]:

@@ -82,6 +82,14 @@ class Rasteriser:
         self._K = [c.intrinsics for c in self.cameras]
         self._planes = [self._frustum(K) for K in self._K]
         self._Kinv = [np.linalg.inv(K) for K in self._K]
+        self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
+        self._band = [
+            np.array(
+                [[-g, -g], [c.width + g, -g], [c.width + g, c.height + g], [-g, c.height + g]],
+                np.float32,
+            )
+            for g, c in zip(self._guard, self.cameras, strict=True)
+        ]
 
     # ------------------------------------------------------------------ static parts
     def _world_to_bev(self, pts: np.ndarray) -> np.ndarray:
@@ -147,20 +155,35 @@ class Rasteriser:
     def _gather(self, ego: EgoState, actors: Actors) -> tuple[np.ndarray, ...]:
         d = self._s_ctr - ego.xy[None]
         near = np.flatnonzero((d**2).sum(1) < (self.max_range + self._s_rad) ** 2)
-        verts, ctr, cls = self._s_verts[near], self._s_ctr[near], self._s_cls[near]
-        sph = self._s_sph[near]
-        inst = np.zeros(len(near), np.int64)
-        if len(actors):
-            corners = actors.corners()
-            foot = np.concatenate([corners, np.repeat(corners[:, -1:], _K - 4, 1)], 1)
-            z = np.stack([np.zeros(len(actors)), actors.height], axis=1)
-            verts = np.concatenate([verts, self._extrude(foot, z)])
-            ctr = np.concatenate([ctr, actors.xy])
-            cls = np.concatenate([cls, actors.cls.astype(np.int64)])
-            inst = np.concatenate([inst, actors.inst.astype(np.int64)])
-            h = actors.height / 2
-            a_r = np.sqrt((actors.length / 2) ** 2 + (actors.width / 2) ** 2 + h**2)
-            sph = np.concatenate([sph, np.stack([actors.xy[:, 0], actors.xy[:, 1], h, a_r], 1)])
+        na, ns = len(actors), near.size
+        if na == 0:
+            return (
+                self._s_verts[near],
+                self._s_ctr[near],
+                self._s_cls[near],
+                np.zeros(ns, np.int64),
+                self._s_sph[near],
+            )
+        n = ns + na
+        verts = np.empty((n, 2 * _K, 3))
+        verts[:ns] = self._s_verts[near]
+        corners = actors.corners()  # (A, 4, 2)
+        av = verts[ns:]
+        av[:, :4, :2] = corners
+        av[:, 4:_K, :2] = corners[:, 3:4]
+        av[:, _K:, :2] = av[:, :_K, :2]
+        av[:, :_K, 2] = 0.0
+        av[:, _K:, 2] = actors.height[:, None]
+        ctr = np.concatenate([self._s_ctr[near], actors.xy])
+        cls = np.concatenate([self._s_cls[near], actors.cls])
+        inst = np.zeros(n, np.int64)
+        inst[ns:] = actors.inst
+        sph = np.empty((n, 4))
+        sph[:ns] = self._s_sph[near]
+        h = 0.5 * actors.height
+        sph[ns:, :2] = actors.xy
+        sph[ns:, 2] = h
+        sph[ns:, 3] = np.sqrt(0.25 * (actors.length**2 + actors.width**2) + h * h)
         return verts, ctr, cls, inst, sph
 
     def render(
@@ -259,8 +282,12 @@ class Rasteriser:
         if whole.any():
             iw = np.flatnonzero(whole)
             q = h[iw]
-            uv = (q[..., :2] * (one / q[..., 2:])).astype(np.int32)
+            uvf = q[..., :2] / q[..., 2:]
+            uv = (uvf * one).astype(np.int32)
             items = list(zip(iw.tolist(), uv, strict=True))
+            # polygons reaching far outside the image are slow to fill: clip them exactly
+            for j in np.flatnonzero(np.abs(uvf).max(axis=(1, 2)) > self._guard[k]):
+                items[j] = (items[j][0], self._clip_poly(uvf[j], k))
         ip = np.flatnonzero(~whole & (z.max(axis=1) > _NEAR))
         if ip.size:
             # exact cull of near-plane-straddling objects: all vertices outside one side plane
@@ -279,8 +306,7 @@ class Rasteriser:
                 if p.shape[0] < 3:
                     continue
                 uvz = p @ Km.T
-                uv = np.clip(uvz[:, :2] / uvz[:, 2:], -1e5, 1e5)
-                items.append((int(i), (uv * one).astype(np.int32)))
+                items.append((int(i), self._clip_poly(uvz[:, :2] / uvz[:, 2:], k)))
         if not items:
             return
         ids = np.array([i for i, _ in items])
@@ -291,6 +317,8 @@ class Rasteriser:
         run_key = None
         for j in np.argsort(-dist, kind="stable").tolist():
             i, pts = items[j]
+            if len(pts) < 3:
+                continue
             key = (int(cls[i]), int(inst[i]))
             if key != run_key and run:
                 self._fill(dst, dst_i, run, run_key)
@@ -299,6 +327,16 @@ class Rasteriser:
             run.append(cv2.convexHull(pts))
         if run:
             self._fill(dst, dst_i, run, run_key)
+
+    def _clip_poly(self, uv: np.ndarray, k: int) -> np.ndarray:
+        """Convex hull of image points clipped to a guard band around camera ``k``'s image
+        (exact inside the image), as fixed-point int32 for OpenCV. Filling polygons with
+        far-out vertices is ~100× slower in OpenCV than filling their clipped versions."""
+        hull = cv2.convexHull(uv.astype(np.float32))
+        area, clipped = cv2.intersectConvexConvex(hull, self._band[k])
+        if clipped is None or area <= 0:
+            return np.zeros((0, 2), np.int32)
+        return (clipped.reshape(-1, 2) * (1 << _SHIFT)).astype(np.int32)
 
     @staticmethod
     def _fill(dst: np.ndarray, dst_i: np.ndarray | None, polys: list, key: tuple) -> None:
