@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 _SF = np.array([1.0, -1.0, -1.0, 1.0])
 _SL = np.array([-1.0, -1.0, 1.0, 1.0])
 
