@@ -1,0 +1,1 @@
+"""Trainers (``python -m aegis.trainers.td3`` / ``.ppo``) and their factories."""

@@ -1,0 +1,178 @@
+"""Run configuration: defaults in code, a YAML per algorithm × scenario, ``--key=value``.
+
+Every key is overridable on the command line as ``--section.key=value`` (how wandb sweep
+agents pass parameters); values are parsed as YAML and must match the default's type.
+Unknown keys raise with the list of valid ones.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from aegis.envs.scenarios import SCENARIOS
+
+_COMMON: dict[str, Any] = {
+    "method": "aegis",  # aegis | vanilla | random | cam | bc
+    "seed": 0,
+    "total_frames": 100_000,
+    "run_dir": None,  # default: runs/{scenario}__{algo}__{method}__{seed}__{time}
+    "threads": 2,  # torch intra-op threads
+    "env": {
+        "scenario": "left_turn",
+        "town": "train",
+        "case": None,
+        "frames": 3,
+        "scenario_config": {},
+    },
+    "network": {"channels": [6, 16], "d": 12, "hidden": 256},
+    "attention": {"grid": None, "switch_off": True},  # maps on the machine grid; off after window
+    "eval": {"every_frames": 10_000, "episodes": 5},
+    "logger": {"backend": "wandb", "project": "aegis", "mode": "auto", "csv": True},
+    "checkpoint": {"every_frames": 5_000, "replay": True},
+}
+
+TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
+    "algo": "td3",
+    "collector": {"frames_per_batch": 50, "init_random_frames": 1_000},
+    "replay_buffer": {"size": 38_400, "batch_size": 16},
+    "optim": {
+        "lr_actor": 5e-4,
+        "lr_critic": 2e-4,
+        "lr_decay": 0.995,
+        "utd_ratio": 1.0,
+        "tau": 0.001,
+    },
+    "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 50_000},
+    "loss": {
+        "alpha": 0.05,
+        "beta": 0.1,
+        "guidance_updates": 500,
+        "kl_direction": "human_machine",
+        "gamma": 0.95,
+        "policy_noise": 0.2,
+        "noise_clip": 0.5,
+        "policy_delay": 1,
+    },
+}
+
+PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
+    "algo": "ppo",
+    "collector": {"frames_per_batch": 2048, "init_random_frames": 0},
+    "optim": {"lr": 3e-4, "epochs": 10, "minibatch": 64, "max_grad_norm": 0.5},
+    "loss": {
+        "alpha": 0.05,
+        "beta": 0.0,
+        "guidance_updates": 500,
+        "kl_direction": "human_machine",
+        "gamma": 0.99,
+        "gae_lambda": 0.95,
+        "clip": 0.2,
+        "value_coef": 0.5,
+        "entropy_coef": 0.0,
+    },
+}
+PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}
+
+DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "configs"
+
+
+def _merge(base: dict, over: dict, path: str = "") -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if k not in out:
+            raise ValueError(f"unknown config key {path + k!r}; valid: {sorted(out)}")
+        if isinstance(out[k], dict) and isinstance(v, dict) and k != "scenario_config":
+            out[k] = _merge(out[k], v, f"{path}{k}.")
+        else:
+            out[k] = v
+    return out
+
+
+def _coerce(key: str, default: Any, value: Any) -> Any:
+    if default is None or value is None or key.endswith("scenario_config"):
+        return value
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"config key {key!r} must be a bool, got {value!r}")
+        return value
+    if isinstance(default, float) and isinstance(value, int | float):
+        return float(value)
+    if isinstance(default, int) and isinstance(value, int):
+        return value
+    if isinstance(default, str) and isinstance(value, str):
+        return value
+    if isinstance(default, list) and isinstance(value, list):
+        return value
+    raise ValueError(f"config key {key!r} expects {type(default).__name__}, got {value!r}")
+
+
+def apply_override(cfg: dict, dotted: str, raw: str) -> None:
+    """Set ``cfg[a][b] = yaml(raw)`` for ``dotted = "a.b"`` (strictly typed)."""
+    parts = dotted.split(".")
+    node = cfg
+    for i, p in enumerate(parts[:-1]):
+        if not isinstance(node.get(p), dict):
+            raise ValueError(
+                f"unknown config key {'.'.join(parts[: i + 1])!r}; valid: {sorted(node)}"
+            )
+        node = node[p]
+    leaf = parts[-1]
+    if leaf not in node:
+        raise ValueError(f"unknown config key {dotted!r}; valid: {sorted(node)}")
+    node[leaf] = _coerce(dotted, node[leaf], yaml.safe_load(raw))
+
+
+def config_path(algo: str, scenario: str) -> Path:
+    return CONFIG_DIR / f"{algo}_{scenario}.yaml"
+
+
+def load_config(
+    algo: str,
+    *,
+    scenario: str | None = None,
+    path: str | Path | None = None,
+    overrides: list[tuple[str, str]] = (),
+) -> dict[str, Any]:
+    """Defaults ← YAML (``path`` or ``configs/{algo}_{scenario}.yaml`` if present) ← overrides."""
+    if algo not in DEFAULTS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {sorted(DEFAULTS)}")
+    if scenario is not None and scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {sorted(SCENARIOS)}")
+    cfg = copy.deepcopy(DEFAULTS[algo])
+    if path is None and scenario is not None and config_path(algo, scenario).exists():
+        path = config_path(algo, scenario)
+    if path is not None:
+        p = Path(path)
+        try:
+            data = yaml.safe_load(p.read_text()) or {}
+        except (OSError, yaml.YAMLError) as err:
+            raise ValueError(f"cannot read config {str(p)!r}: {err}") from err
+        if not isinstance(data, dict):
+            raise ValueError(f"config {str(p)!r} must be a mapping, got {type(data).__name__}")
+        cfg = _merge(cfg, data)
+    if scenario is not None:
+        cfg["env"]["scenario"] = scenario
+    for k, v in overrides:
+        apply_override(cfg, k, v)
+    validate(cfg)
+    return cfg
+
+
+def validate(cfg: dict[str, Any]) -> None:
+    from aegis.trainers.factories import METHODS
+
+    if cfg["method"] not in METHODS:
+        raise ValueError(f"unknown method {cfg['method']!r}; valid: {list(METHODS)}")
+    if cfg["env"]["scenario"] not in SCENARIOS:
+        raise ValueError(
+            f"unknown scenario {cfg['env']['scenario']!r}; valid scenarios: {sorted(SCENARIOS)}"
+        )
+    if cfg["total_frames"] <= 0:
+        raise ValueError(f"total_frames must be > 0, got {cfg['total_frames']!r}")
+    if cfg["method"] == "vanilla":
+        cfg["loss"]["alpha"] = 0.0

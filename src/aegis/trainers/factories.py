@@ -1,0 +1,151 @@
+"""``make_*`` factories: the only code that reads the config (TorchRL sota layout)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.envs import CatFrames, Compose, EnvBase, TransformedEnv
+from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhNormal, ValueOperator
+
+from aegis.envs.torchrl_env import AegisEnv
+from aegis.losses import AttentionGuidanceLoss, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
+from aegis.models import AttentionPolicy, PPOActorNet, QValueNet, ValueNet
+from aegis.models.policy import grid_shape
+
+METHODS = ("aegis", "vanilla", "cam", "random", "bc")
+ACTOR_OUT = ["action", "ttc_pred", "machine_attention"]
+
+
+def n_cameras(scenario: str) -> int:
+    return 3 if scenario.startswith("dos") else 1
+
+
+def make_env(
+    cfg: dict[str, Any], *, town: str | None = None, case=None, fixed_action: float | None = None
+) -> EnvBase:
+    """The TorchRL env with frame stacking (``CatFrames``) on ``pixels``."""
+    e = cfg["env"]
+    base = AegisEnv(
+        e["scenario"],
+        town=town or e["town"],
+        case=e["case"] if case is None else case,
+        config=e.get("scenario_config") or None,
+        fixed_action=fixed_action,
+    )
+    return TransformedEnv(
+        base,
+        Compose(
+            CatFrames(N=e["frames"], dim=-3, in_keys=["pixels"], out_keys=["pixels"]),
+        ),
+    )
+
+
+def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    n = cfg["network"]
+    return {
+        "frames": cfg["env"]["frames"],
+        "n_cameras": n_cameras(cfg["env"]["scenario"]),
+        "channels": tuple(n["channels"]),
+        "d": n["d"],
+    }
+
+
+def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule, ...]:
+    """Actor, critic and the exploration policy (Gaussian noise annealed 0.5 → 0.05)."""
+    enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
+    actor = TensorDictModule(
+        AttentionPolicy(hidden=hidden, **enc), in_keys=["pixels"], out_keys=ACTOR_OUT
+    )
+    critic = TensorDictModule(
+        QValueNet(hidden=hidden, **enc),
+        in_keys=["pixels", "action"],
+        out_keys=["state_action_value"],
+    )
+    x = cfg["exploration"]
+    explore = TensorDictSequential(
+        actor,
+        AdditiveGaussianModule(
+            spec=action_spec,
+            sigma_init=x["sigma_init"],
+            sigma_end=x["sigma_end"],
+            annealing_num_steps=x["annealing_frames"],
+        ),
+    )
+    return actor, critic, explore
+
+
+def make_aux_losses(cfg: dict[str, Any]) -> tuple[AttentionGuidanceLoss | None, TTCLoss | None]:
+    lc, method = cfg["loss"], cfg["method"]
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid: {list(METHODS)}")
+    guidance = None
+    if method in ("aegis", "cam", "random") and lc["alpha"] > 0:
+        guidance = AttentionGuidanceLoss(
+            alpha=lc["alpha"], active_updates=lc["guidance_updates"], direction=lc["kl_direction"]
+        )
+    ttc = TTCLoss(beta=lc["beta"]) if lc["beta"] > 0 else None
+    return guidance, ttc
+
+
+def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3Loss:
+    guidance, ttc = make_aux_losses(cfg)
+    loss = GuidedTD3Loss(
+        actor,
+        critic,
+        guidance=guidance,
+        ttc=ttc,
+        action_spec=action_spec,
+        num_qvalue_nets=2,
+        loss_function="l2",
+        policy_noise=cfg["loss"]["policy_noise"],
+        noise_clip=cfg["loss"]["noise_clip"],
+    )
+    loss.make_value_estimator(gamma=cfg["loss"]["gamma"])
+    return loss
+
+
+def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticActor, ValueOperator]:
+    enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
+    module = TensorDictModule(
+        PPOActorNet(hidden=hidden, **enc),
+        in_keys=["pixels"],
+        out_keys=["loc", "scale", "ttc_pred", "machine_attention"],
+    )
+    actor = ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": -1.0, "high": 1.0},
+        return_log_prob=True,
+    )
+    critic = ValueOperator(ValueNet(hidden=hidden, **enc), in_keys=["pixels"])
+    return actor, critic
+
+
+def make_ppo_loss(cfg: dict[str, Any], actor, critic) -> GuidedPPOLoss:
+    guidance, ttc = make_aux_losses(cfg)
+    lc = cfg["loss"]
+    loss = GuidedPPOLoss(
+        actor,
+        critic,
+        guidance=guidance,
+        ttc=ttc,
+        clip_epsilon=lc["clip"],
+        entropy_coeff=lc["entropy_coef"],
+        critic_coeff=lc["value_coef"],
+        normalize_advantage=True,
+    )
+    loss.make_value_estimator(gamma=lc["gamma"], lmbda=lc["gae_lambda"])
+    return loss
+
+
+def machine_grid(cfg: dict[str, Any]) -> tuple[int, int]:
+    return grid_shape(45, 80, n_cameras(cfg["env"]["scenario"]))
+
+
+def set_torch_threads(n: int) -> None:
+    if n > 0:
+        torch.set_num_threads(n)

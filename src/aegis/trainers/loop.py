@@ -1,0 +1,102 @@
+"""Episode bookkeeping, evaluation and the attention-target transform shared by trainers."""
+
+from __future__ import annotations
+
+import collections
+import time
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from aegis.envs.transforms import AttentionMapTransform, RandomAttention
+from aegis.trainers.factories import machine_grid
+
+
+class EpisodeStats:
+    """Running episode outcomes from collected batches (``next`` done/goal/collision)."""
+
+    def __init__(self, window: int = 20) -> None:
+        self.episodes = 0
+        self.recent: collections.deque[dict[str, float]] = collections.deque(maxlen=window)
+        self._ret = 0.0
+
+    def update(self, batch: TensorDictBase) -> int:
+        """Consume a ``(T,)`` batch; returns the number of episodes that ended in it."""
+        nxt = batch["next"]
+        done = nxt["done"].reshape(-1).tolist()
+        rew = nxt["reward"].reshape(-1).tolist()
+        goal = nxt["goal"].reshape(-1).tolist()
+        col = nxt["collision"].reshape(-1).tolist()
+        trav = nxt["travelled"].reshape(-1).tolist()
+        ttc = nxt["ttc"].reshape(-1).tolist()
+        ended = 0
+        for i, d in enumerate(done):
+            self._ret += rew[i]
+            if d:
+                self.recent.append(
+                    {
+                        "return": self._ret,
+                        "success": float(goal[i]),
+                        "collision": float(col[i]),
+                        "travelled": trav[i],
+                        "ttc": ttc[i],
+                    }
+                )
+                self.episodes += 1
+                ended += 1
+                self._ret = 0.0
+        return ended
+
+    def summary(self) -> dict[str, float]:
+        if not self.recent:
+            return {}
+        keys = self.recent[0].keys()
+        return {k: sum(e[k] for e in self.recent) / len(self.recent) for k in keys}
+
+
+def attention_transform(cfg: dict[str, Any]) -> AttentionMapTransform | None:
+    """The target-map transform for the method (None for Vanilla / BC)."""
+    method = cfg["method"]
+    grid = tuple(cfg["attention"]["grid"] or machine_grid(cfg))
+    if method == "random":
+        return RandomAttention(grid=grid, seed=cfg["seed"])
+    if method == "aegis":
+        from aegis.attention import HumanAttention
+
+        return HumanAttention(grid=grid, frames=cfg["env"]["frames"])
+    if method == "cam":
+        from aegis.attention import CAMAttention
+
+        return CAMAttention(grid=grid, frames=cfg["env"]["frames"])
+    return None
+
+
+def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTransform | None:
+    t = attention_transform(cfg)
+    if t is not None:
+        env.append_transform(t)
+    return t
+
+
+def evaluate(env: EnvBase, policy, episodes: int, max_steps: int) -> dict[str, float]:
+    """Deterministic rollouts; success, collision, return, survival distance, TTC, time."""
+    out = collections.defaultdict(float)
+    t0 = time.perf_counter()
+    steps = 0
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        for _ in range(episodes):
+            r = env.rollout(max_steps, policy, break_when_any_done=True)
+            nxt = r["next"]
+            out["success"] += float(nxt["goal"][-1])
+            out["collision"] += float(nxt["collision"][-1])
+            out["return"] += float(nxt["reward"].sum())
+            out["travelled"] += float(nxt["travelled"][-1])
+            out["ttc"] += float(nxt["ttc"].mean())
+            steps += r.numel()
+    res = {k: v / episodes for k, v in out.items()}
+    res["seconds"] = time.perf_counter() - t0
+    res["steps"] = steps
+    return res

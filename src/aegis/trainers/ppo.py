@@ -1,0 +1,196 @@
+"""PPO trainer: ``python -m aegis.trainers.ppo --scenario dos1 [--method aegis|vanilla|random]``.
+
+TorchRL ``Collector`` (2,048 frames per batch) → GAE (γ 0.99, λ 0.95) →
+:class:`~aegis.losses.GuidedPPOLoss` (clip 0.2, value coefficient 0.5, + α·KL for the first
+500 updates) → 10 epochs of minibatches of 64 (Stable-Baselines3 defaults, as the paper).
+Same run directory, logging, checkpoint and ``--resume`` behaviour as the TD3 trainer.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
+from tqdm import tqdm
+
+from aegis.trainers.common import (
+    Loggers,
+    load_checkpoint,
+    make_run_dir,
+    parse_cli,
+    rng_state,
+    save_checkpoint,
+    seed_everything,
+    set_rng_state,
+)
+from aegis.trainers.factories import make_env, make_ppo_loss, make_ppo_modules, set_torch_threads
+from aegis.trainers.loop import EpisodeStats, add_attention, evaluate
+
+log = logging.getLogger(__name__)
+
+_TERMS = ("loss_objective", "loss_critic", "loss_entropy", "loss_attention", "loss_ttc")
+
+
+def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
+    """Run (or continue) one PPO run; returns a summary of the final evaluation."""
+    set_torch_threads(cfg["threads"])
+    seed_everything(cfg["seed"])
+    run = make_run_dir(cfg)
+    env = make_env(cfg)
+    env.set_seed(cfg["seed"])
+    att = add_attention(env, cfg)
+    actor, critic = make_ppo_modules(cfg, env.action_spec)
+    loss = make_ppo_loss(cfg, actor, critic)
+    o = cfg["optim"]
+    opt = torch.optim.Adam(loss.parameters(), lr=o["lr"])
+    stats = EpisodeStats()
+    frames = updates = 0
+    if resume:
+        ck = load_checkpoint(run)
+        loss.load_state_dict(ck["loss"])
+        opt.load_state_dict(ck["opt"])
+        frames, updates, stats.episodes = ck["frames"], ck["updates"], ck["episodes"]
+        set_rng_state(ck["rng"])
+        env.base_env._rng.bit_generator.state = ck["env_rng"]
+        log.info("resumed %s at %d frames, %d updates", run, frames, updates)
+    fpb = cfg["collector"]["frames_per_batch"]
+    remaining = int(math.ceil(max(cfg["total_frames"] - frames, 0) / fpb) * fpb)
+    summary: dict[str, Any] = {"run_dir": str(run)}
+    if remaining == 0:
+        env.close()
+        return summary | {"frames": frames, "updates": updates}
+    loggers = Loggers(cfg, run)
+    collector = Collector(
+        env,
+        actor,
+        frames_per_batch=fpb,
+        total_frames=remaining,
+        auto_register_policy_transforms=True,
+    )
+    rb = ReplayBuffer(
+        storage=LazyTensorStorage(fpb),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=o["minibatch"],
+    )
+    ev = cfg["eval"]
+    next_eval = (frames // ev["every_frames"] + 1) * ev["every_frames"]
+    max_steps = env.base_env.scenario.config["time_limit"] + 5
+    timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
+
+    def checkpoint() -> None:
+        save_checkpoint(
+            run,
+            {
+                "loss": loss.state_dict(),
+                "opt": opt.state_dict(),
+                "frames": frames,
+                "updates": updates,
+                "episodes": stats.episodes,
+                "rng": rng_state(),
+                "env_rng": env.base_env._rng.bit_generator.state,
+            },
+        )
+
+    bar = tqdm(total=cfg["total_frames"], initial=frames, unit="frame", dynamic_ncols=True)
+    t_last = time.perf_counter()
+    try:
+        for batch in collector:
+            timers["collect"] += time.perf_counter() - t_last
+            n = batch.numel()
+            frames += n
+            stats.update(batch)
+            t0 = time.perf_counter()
+            with torch.no_grad():
+                loss.value_estimator(
+                    batch,
+                    params=loss.critic_network_params,
+                    target_params=loss.target_critic_network_params,
+                )
+            flat = batch.reshape(-1)
+            metrics: dict[str, float] = {}
+            for _ in range(o["epochs"]):
+                rb.empty()
+                rb.extend(flat)
+                for mb in rb:
+                    out = loss(mb)
+                    total = sum(out[k] for k in _TERMS)
+                    opt.zero_grad(set_to_none=True)
+                    total.backward()
+                    torch.nn.utils.clip_grad_norm_(loss.parameters(), o["max_grad_norm"])
+                    opt.step()
+                    if loss.guidance is not None:
+                        loss.guidance.step()
+                    updates += 1
+            metrics.update({f"losses/{k}": float(out[k].detach()) for k in _TERMS})
+            timers["update"] += time.perf_counter() - t0
+            if (
+                att is not None
+                and cfg["attention"]["switch_off"]
+                and att.enabled
+                and (loss.guidance is None or not loss.guidance.active)
+            ):
+                att.enabled = False
+            s = stats.summary()
+            metrics.update({f"train/{k}": v for k, v in s.items()})
+            metrics.update(
+                {
+                    "train/episodes": stats.episodes,
+                    "train/updates": updates,
+                    **{f"time/{k}": v for k, v in timers.items()},
+                }
+            )
+            if frames >= next_eval:
+                t0 = time.perf_counter()
+                r = evaluate(env, actor, ev["episodes"], max_steps)
+                timers["eval"] += time.perf_counter() - t0
+                metrics.update({f"eval/{k}": v for k, v in r.items()})
+                collector.reset()
+                next_eval += ev["every_frames"]
+            loggers.log(metrics, step=frames)
+            checkpoint()  # one per batch: a PPO batch is minutes of work
+            bar.update(n)
+            bar.set_postfix(
+                episodes=stats.episodes, success=f"{s.get('success', 0.0):.2f}", updates=updates
+            )
+            t_last = time.perf_counter()
+        r = evaluate(env, actor, ev["episodes"], max_steps)
+        loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
+        summary.update(
+            eval=r,
+            frames=frames,
+            updates=updates,
+            episodes=stats.episodes,
+            timers=timers,
+            train=stats.summary(),
+        )
+    finally:
+        bar.close()
+        collector.shutdown()
+        loggers.close()
+        env.close()
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    cfg, resume = parse_cli("ppo", argv, __doc__.splitlines()[0])
+    summary = train(cfg, resume=resume)
+    log.info("done: %s", {k: v for k, v in summary.items() if k != "timers"})
+    from aegis.trainers.td3 import _plain
+
+    Path(summary["run_dir"], "summary.yaml").write_text(
+        yaml.safe_dump(_plain(summary), sort_keys=False)
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

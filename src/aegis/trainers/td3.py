@@ -1,0 +1,263 @@
+"""TD3 trainer: ``python -m aegis.trainers.td3 --scenario left_turn [--method aegis|vanilla]``.
+
+One readable loop over TorchRL parts: ``Collector`` → ``TensorDictReplayBuffer`` (uniform,
+38,400) → :class:`~aegis.losses.GuidedTD3Loss` (TD3 + α·KL for the first 500 updates + β·TTC
+MSE) → Adam (lr decay 0.995 per episode) → ``SoftUpdate`` (τ = 0.001). Metrics go to
+``train/``, ``eval/``, ``losses/``, ``time/``; the run directory holds the resolved config,
+the git hash, csv metrics, wandb files and an atomic checkpoint (with the replay buffer)
+that ``--resume`` continues from.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.objectives import SoftUpdate
+from tqdm import tqdm
+
+from aegis.trainers.common import (
+    Loggers,
+    load_checkpoint,
+    make_run_dir,
+    parse_cli,
+    rng_state,
+    save_checkpoint,
+    seed_everything,
+    set_rng_state,
+)
+from aegis.trainers.factories import make_env, make_td3_loss, make_td3_modules, set_torch_threads
+from aegis.trainers.loop import EpisodeStats, add_attention, evaluate
+
+log = logging.getLogger(__name__)
+
+
+def _params(module_params) -> list[torch.nn.Parameter]:
+    return [p for p in module_params.values(True, True) if p.requires_grad]
+
+
+def _update(
+    loss,
+    rb,
+    opt_a,
+    opt_c,
+    updater,
+    *,
+    n_updates: int,
+    policy_delay: int,
+    updates: int,
+    metrics: dict[str, float],
+) -> int:
+    """``n_updates`` TD3 gradient updates on uniform samples; returns the update counter."""
+    for _ in range(n_updates):
+        sample = rb.sample()
+        lq, _ = loss.value_loss(sample)
+        opt_c.zero_grad(set_to_none=True)
+        lq.backward()
+        opt_c.step()
+        if updates % policy_delay == 0:
+            terms = loss.actor_terms(sample)
+            la = terms["loss_actor"] + terms["loss_attention"] + terms["loss_ttc"]
+            opt_a.zero_grad(set_to_none=True)
+            la.backward()
+            opt_a.step()
+            metrics.update({f"losses/{k}": float(v.detach()) for k, v in terms.items()})
+        updater.step()
+        if loss.guidance is not None:
+            loss.guidance.step()
+        updates += 1
+    metrics["losses/loss_qvalue"] = float(lq.detach())
+    return updates
+
+
+def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
+    """Run (or continue) one TD3 training run; returns a summary of the final evaluation."""
+    set_torch_threads(cfg["threads"])
+    seed_everything(cfg["seed"])
+    run = make_run_dir(cfg)
+    env = make_env(cfg)
+    env.set_seed(cfg["seed"])
+    att = add_attention(env, cfg)
+    actor, critic, explore = make_td3_modules(cfg, env.action_spec)
+    loss = make_td3_loss(cfg, actor, critic, env.action_spec)
+    updater = SoftUpdate(loss, tau=cfg["optim"]["tau"])
+    o = cfg["optim"]
+    opt_a = torch.optim.Adam(_params(loss.actor_network_params), lr=o["lr_actor"])
+    opt_c = torch.optim.Adam(_params(loss.qvalue_network_params), lr=o["lr_critic"])
+    sch_a = torch.optim.lr_scheduler.ExponentialLR(opt_a, gamma=o["lr_decay"])
+    sch_c = torch.optim.lr_scheduler.ExponentialLR(opt_c, gamma=o["lr_decay"])
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg["replay_buffer"]["size"]),
+        batch_size=cfg["replay_buffer"]["batch_size"],
+    )
+    stats = EpisodeStats()
+    frames = updates = 0
+    timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
+    if resume:
+        ck = load_checkpoint(run)
+        loss.load_state_dict(ck["loss"])
+        explore.load_state_dict(ck["explore"])
+        for obj, key in (
+            (opt_a, "opt_actor"),
+            (opt_c, "opt_critic"),
+            (sch_a, "sch_actor"),
+            (sch_c, "sch_critic"),
+        ):
+            obj.load_state_dict(ck[key])
+        if "replay_dir" in ck:
+            rb.loads(run / ck["replay_dir"])
+        frames, updates, stats.episodes = ck["frames"], ck["updates"], ck["episodes"]
+        set_rng_state(ck["rng"])
+        env.base_env._rng.bit_generator.state = ck["env_rng"]
+        log.info("resumed %s at %d frames, %d updates", run, frames, updates)
+    fpb = cfg["collector"]["frames_per_batch"]
+    remaining = max(cfg["total_frames"] - frames, 0)
+    remaining = int(math.ceil(remaining / fpb) * fpb)
+    loggers = Loggers(cfg, run)
+    summary: dict[str, Any] = {"run_dir": str(run)}
+    if remaining == 0:
+        env.close()
+        return summary | {"frames": frames, "updates": updates}
+    collector = Collector(
+        env,
+        explore,
+        frames_per_batch=fpb,
+        total_frames=remaining,
+        init_random_frames=max(cfg["collector"]["init_random_frames"] - frames, 0),
+        auto_register_policy_transforms=True,
+    )
+    ev, ck_every = cfg["eval"], cfg["checkpoint"]["every_frames"]
+    next_eval = (frames // ev["every_frames"] + 1) * ev["every_frames"]
+    next_ckpt = (frames // ck_every + 1) * ck_every
+    max_steps = env.base_env.scenario.config["time_limit"] + 5
+
+    def checkpoint() -> None:
+        save_checkpoint(
+            run,
+            {
+                "loss": loss.state_dict(),
+                "explore": explore.state_dict(),
+                "opt_actor": opt_a.state_dict(),
+                "opt_critic": opt_c.state_dict(),
+                "sch_actor": sch_a.state_dict(),
+                "sch_critic": sch_c.state_dict(),
+                "frames": frames,
+                "updates": updates,
+                "episodes": stats.episodes,
+                "rng": rng_state(),
+                "env_rng": env.base_env._rng.bit_generator.state,
+            },
+            rb if cfg["checkpoint"]["replay"] else None,
+        )
+
+    bar = tqdm(total=cfg["total_frames"], initial=frames, unit="frame", dynamic_ncols=True)
+    t_last = time.perf_counter()
+    try:
+        for batch in collector:
+            timers["collect"] += time.perf_counter() - t_last
+            n = batch.numel()
+            frames += n
+            rb.extend(batch.reshape(-1))
+            explore[-1].step(n)
+            for _ in range(stats.update(batch)):
+                sch_a.step()
+                sch_c.step()
+            metrics: dict[str, float] = {}
+            t0 = time.perf_counter()
+            if frames >= cfg["collector"]["init_random_frames"] and len(rb) >= rb._batch_size:
+                updates = _update(
+                    loss,
+                    rb,
+                    opt_a,
+                    opt_c,
+                    updater,
+                    n_updates=max(1, int(n * o["utd_ratio"])),
+                    policy_delay=cfg["loss"]["policy_delay"],
+                    updates=updates,
+                    metrics=metrics,
+                )
+            timers["update"] += time.perf_counter() - t0
+            if (
+                att is not None
+                and cfg["attention"]["switch_off"]
+                and att.enabled
+                and (loss.guidance is None or not loss.guidance.active)
+            ):
+                att.enabled = False  # the guidance window is over: no more target maps needed
+                log.info("attention targets switched off after %d updates", updates)
+            s = stats.summary()
+            metrics.update({f"train/{k}": v for k, v in s.items()})
+            metrics.update(
+                {
+                    "train/episodes": stats.episodes,
+                    "train/updates": updates,
+                    "train/sigma": float(explore[-1].sigma),
+                    "train/lr_actor": sch_a.get_last_lr()[0],
+                    **{f"time/{k}": v for k, v in timers.items()},
+                }
+            )
+            if att is not None:
+                metrics["time/attention"] = att.seconds if hasattr(att, "seconds") else 0.0
+            if frames >= next_eval:
+                t0 = time.perf_counter()
+                r = evaluate(env, actor, ev["episodes"], max_steps)
+                timers["eval"] += time.perf_counter() - t0
+                metrics.update({f"eval/{k}": v for k, v in r.items()})
+                summary["eval"] = r
+                collector.reset()
+                next_eval += ev["every_frames"]
+            loggers.log(metrics, step=frames)
+            if frames >= next_ckpt:
+                checkpoint()
+                next_ckpt += ck_every
+            bar.update(n)
+            bar.set_postfix(
+                episodes=stats.episodes, success=f"{s.get('success', 0.0):.2f}", updates=updates
+            )
+            t_last = time.perf_counter()
+        checkpoint()
+        r = evaluate(env, actor, ev["episodes"], max_steps)
+        loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
+        summary.update(
+            eval=r,
+            frames=frames,
+            updates=updates,
+            episodes=stats.episodes,
+            timers=timers,
+            train=stats.summary(),
+        )
+    finally:
+        bar.close()
+        collector.shutdown()
+        loggers.close()
+        env.close()
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    cfg, resume = parse_cli("td3", argv, __doc__.splitlines()[0])
+    summary = train(cfg, resume=resume)
+    log.info("done: %s", {k: v for k, v in summary.items() if k != "timers"})
+    Path(summary["run_dir"], "summary.yaml").write_text(
+        __import__("yaml").safe_dump(_plain(summary), sort_keys=False)
+    )
+    return 0
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, float | int | str | bool) or x is None:
+        return x
+    return float(x)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

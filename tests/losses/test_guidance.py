@@ -1,0 +1,182 @@
+"""Loss modules: values by hand, directions, the 500-update switch-off, keys, gradients."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded
+
+from aegis.losses import AttentionGuidanceLoss, TTCLoss, attention_kl, to_distribution
+from aegis.trainers.factories import make_td3_loss, make_td3_modules
+
+
+def _td(human, machine):
+    return TensorDict({"human_attention": human, "machine_attention": machine}, [human.shape[0]])
+
+
+def test_kl_by_hand_on_tiny_maps():
+    human = torch.tensor([[[1.0, 3.0]]])  # → p = [0.25, 0.75]
+    machine = torch.tensor([[[0.5, 0.5]]])  # → q = [0.5, 0.5]
+    p, q = [0.25, 0.75], [0.5, 0.5]
+    fwd = sum(pi * math.log(pi / qi) for pi, qi in zip(p, q, strict=True))
+    rev = sum(qi * math.log(qi / pi) for pi, qi in zip(p, q, strict=True))
+    assert attention_kl(human, machine).item() == pytest.approx(fwd, rel=1e-5)
+    assert attention_kl(human, machine, "machine_human").item() == pytest.approx(rev, rel=1e-5)
+    assert fwd != pytest.approx(rev)
+
+
+def test_kl_zero_for_equal_maps_and_positive_otherwise():
+    m = torch.rand(4, 7, 16)
+    assert torch.allclose(attention_kl(m, m), torch.zeros(4), atol=1e-6)
+    assert (attention_kl(torch.rand(4, 7, 16), m) > 0).all()
+
+
+def test_maps_resampled_to_the_machine_grid():
+    human = torch.zeros(1, 72, 128)
+    human[0, :36, :64] = 1.0  # top-left quadrant
+    p = to_distribution(human, (2, 2))
+    assert torch.allclose(p, torch.tensor([[1.0, 0.0, 0.0, 0.0]]), atol=1e-6)
+
+
+def test_guidance_value_is_alpha_times_kl():
+    loss = AttentionGuidanceLoss(alpha=0.05, active_updates=3)
+    h, m = torch.rand(2, 72, 128), torch.rand(2, 7, 16)
+    out = loss(_td(h, m))
+    assert out["loss_attention"].item() == pytest.approx(
+        0.05 * attention_kl(h, m).mean().item(), rel=1e-5
+    )
+    assert not out["kl_attention"].requires_grad
+
+
+def test_switch_off_after_window_and_no_graph():
+    loss = AttentionGuidanceLoss(alpha=0.05, active_updates=2)
+    m = torch.rand(2, 7, 16, requires_grad=True)
+    td = _td(torch.rand(2, 72, 128), m)
+    assert loss(td)["loss_attention"].requires_grad
+    loss.step()
+    loss.step()
+    out = loss(td)
+    assert out["loss_attention"].item() == 0.0
+    assert not out["loss_attention"].requires_grad
+    assert out["loss_attention"].grad_fn is None
+
+
+def test_counter_survives_save_and_load():
+    a = AttentionGuidanceLoss(alpha=0.05, active_updates=500)
+    for _ in range(499):
+        a.step()
+    buf = io.BytesIO()
+    torch.save(a.state_dict(), buf)
+    buf.seek(0)
+    b = AttentionGuidanceLoss(alpha=0.05, active_updates=500)
+    b.load_state_dict(torch.load(buf, weights_only=True))
+    assert int(b.updates) == 499 and b.active
+    b.step()
+    assert not b.active
+
+
+def test_unknown_keys_and_set_keys():
+    loss = AttentionGuidanceLoss()
+    with pytest.raises(ValueError, match="not an accepted tensordict key"):
+        loss.set_keys(attention="foo")
+    loss.set_keys(human_attention="cam_map")
+    td = TensorDict(
+        {"cam_map": torch.rand(1, 7, 16), "machine_attention": torch.rand(1, 7, 16)}, [1]
+    )
+    assert loss(td)["loss_attention"] > 0
+    t = TTCLoss(beta=0.1)
+    t.set_keys(ttc="ttc_true")
+    td = TensorDict({"ttc_pred": torch.ones(3, 1), "ttc_true": torch.zeros(3, 1)}, [3])
+    assert t(td)["loss_ttc"].item() == pytest.approx(0.1)
+
+
+def test_bad_hyperparameters_raise():
+    with pytest.raises(ValueError, match="alpha"):
+        AttentionGuidanceLoss(alpha=-1.0)
+    with pytest.raises(ValueError, match="direction"):
+        AttentionGuidanceLoss(direction="both")
+    with pytest.raises(ValueError, match="beta"):
+        TTCLoss(beta=-0.1)
+
+
+def test_ttc_mse_by_hand_and_zero_weight():
+    td = TensorDict(
+        {"ttc_pred": torch.tensor([[1.0], [3.0]]), "ttc": torch.tensor([[2.0], [5.0]])}, [2]
+    )
+    assert TTCLoss(beta=0.1)(td)["loss_ttc"].item() == pytest.approx(0.1 * (1 + 4) / 2)
+    off = TTCLoss(beta=0.0)(td)["loss_ttc"]
+    assert off.item() == 0.0 and off.grad_fn is None
+
+
+CFG = {
+    "env": {"scenario": "left_turn", "frames": 3, "town": "train", "case": None},
+    "network": {"channels": [6, 16], "d": 12, "hidden": 64},
+    "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 100},
+    "method": "aegis",
+    "loss": {
+        "alpha": 0.05,
+        "guidance_updates": 2,
+        "kl_direction": "human_machine",
+        "beta": 0.1,
+        "policy_noise": 0.2,
+        "noise_clip": 0.5,
+        "gamma": 0.95,
+    },
+}
+
+
+def _batch(b=4):
+    return TensorDict(
+        {
+            "pixels": torch.randint(0, 28, (b, 3, 45, 80), dtype=torch.uint8),
+            "action": torch.rand(b, 1) * 2 - 1,
+            "ttc": torch.rand(b, 1) * 5,
+            "human_attention": torch.rand(b, 72, 128),
+            "next": {
+                "pixels": torch.randint(0, 28, (b, 3, 45, 80), dtype=torch.uint8),
+                "reward": torch.randn(b, 1),
+                "done": torch.zeros(b, 1, dtype=torch.bool),
+                "terminated": torch.zeros(b, 1, dtype=torch.bool),
+            },
+        },
+        [b],
+    )
+
+
+def test_guided_td3_output_keys_and_gradient_window():
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(CFG, spec)
+    loss = make_td3_loss(CFG, actor, critic, spec)
+    out = loss(_batch())
+    assert {"loss_actor", "loss_qvalue", "loss_attention", "loss_ttc"} <= set(out.keys())
+    for k in out.keys():
+        if not k.startswith("loss_"):
+            assert not out[k].requires_grad, k
+    # the guidance gradient reaches the attention's query/key parameters while the window is open
+    td = _batch()
+    params = loss.actor_network_params.flatten_keys(".")
+    qk = [params[k] for k in params.keys() if ".q." in f".{k}." or ".k." in f".{k}."]
+    assert qk
+    terms = loss.actor_terms(td)
+    grads = torch.autograd.grad(terms["loss_attention"], qk, allow_unused=True)
+    assert all(g is not None and g.abs().sum() > 0 for g in grads)
+    loss.guidance.step()
+    loss.guidance.step()
+    terms = loss.actor_terms(td)
+    assert terms["loss_attention"].item() == 0.0 and not terms["loss_attention"].requires_grad
+    total, meta = loss.actor_loss(td)
+    assert total.requires_grad and "loss_ttc" in meta
+
+
+def test_vanilla_td3_has_zero_attention_term():
+    cfg = {**CFG, "method": "vanilla"}
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(cfg, spec)
+    loss = make_td3_loss(cfg, actor, critic, spec)
+    assert loss.guidance is None
+    out = loss(_batch())
+    assert out["loss_attention"].item() == 0.0

@@ -1,0 +1,137 @@
+"""Each trainer entry point runs a few hundred frames in a subprocess and leaves a loadable
+checkpoint; a TD3 run killed mid-way resumes from its last checkpoint."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+FAST = ["--network.hidden=32", "--logger.backend=none", "--eval.episodes=1", "--threads=1"]
+TD3_FAST = [*FAST, "--replay_buffer.batch_size=4"]
+
+
+def _run(args, **kw):
+    env = {**os.environ, "RL_WARNINGS": "False", "WANDB_MODE": "disabled"}
+    return subprocess.run(
+        [sys.executable, "-m", *args], capture_output=True, text=True, env=env, timeout=600, **kw
+    )
+
+
+def _ckpt(run: Path) -> dict:
+    return torch.load(run / "checkpoint.pt", weights_only=True)
+
+
+def test_td3_entry_point(tmp_path):
+    run = tmp_path / "td3"
+    r = _run(
+        [
+            "aegis.trainers.td3",
+            "--scenario",
+            "left_turn",
+            "--method",
+            "random",
+            "--total-frames",
+            "200",
+            "--run-dir",
+            str(run),
+            "--collector.init_random_frames=50",
+            "--optim.utd_ratio=0.2",
+            "--eval.every_frames=100",
+            *TD3_FAST,
+        ]
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    ck = _ckpt(run)
+    assert ck["frames"] == 200 and ck["updates"] > 0
+    assert int(ck["loss"]["guidance.updates"]) == ck["updates"]
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["method"] == "random" and cfg["env"]["scenario"] == "left_turn"
+    assert (run / "git.txt").read_text().strip()
+    assert list(run.glob("replay-*"))
+    assert (run / "summary.yaml").exists()
+
+
+def test_ppo_entry_point(tmp_path):
+    run = tmp_path / "ppo"
+    r = _run(
+        [
+            "aegis.trainers.ppo",
+            "--scenario",
+            "dos1",
+            "--method",
+            "random",
+            "--total-frames",
+            "128",
+            "--run-dir",
+            str(run),
+            "--collector.frames_per_batch=64",
+            "--optim.epochs=1",
+            "--optim.minibatch=32",
+            "--eval.every_frames=1000",
+            *FAST,
+        ]
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    ck = _ckpt(run)
+    assert ck["frames"] == 128 and ck["updates"] == 4
+
+
+def test_unknown_scenario_exits_with_valid_list():
+    r = _run(["aegis.trainers.td3", "--scenario", "roundabout"])
+    assert r.returncode != 0 and "valid scenarios" in r.stderr
+
+
+def test_killed_run_resumes(tmp_path):
+    run = tmp_path / "resume"
+    args = [
+        "aegis.trainers.td3",
+        "--scenario",
+        "left_turn",
+        "--method",
+        "random",
+        "--total-frames",
+        "400",
+        "--run-dir",
+        str(run),
+        "--collector.init_random_frames=50",
+        "--optim.utd_ratio=0.2",
+        "--checkpoint.every_frames=100",
+        "--eval.every_frames=100000",
+        *TD3_FAST,
+    ]
+    env = {**os.environ, "RL_WARNINGS": "False", "WANDB_MODE": "disabled"}
+    p = subprocess.Popen(
+        [sys.executable, "-m", *args],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 300:
+            if (run / "checkpoint.pt").exists() and _ckpt(run)["frames"] >= 200:
+                break
+            if p.poll() is not None:
+                pytest.fail("training finished before it could be killed")
+            time.sleep(0.2)
+        os.killpg(p.pid, signal.SIGKILL)
+    finally:
+        p.wait()
+    killed = _ckpt(run)
+    assert 200 <= killed["frames"] < 400
+    r = _run([*args, "--resume"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    done = _ckpt(run)
+    assert done["frames"] == 400
+    assert done["updates"] > killed["updates"]
+    assert int(done["loss"]["guidance.updates"]) == done["updates"]
+    assert done["episodes"] >= killed["episodes"]
