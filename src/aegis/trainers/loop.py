@@ -63,14 +63,17 @@ def attention_transform(cfg: dict[str, Any]) -> AttentionMapTransform | None:
     grid = tuple(cfg["attention"]["grid"] or machine_grid(cfg))
     if method == "random":
         return RandomAttention(grid=grid, seed=cfg["seed"])
-    if method == "aegis":
-        from aegis.attention import HumanAttention
-
-        return HumanAttention(grid=grid, frames=cfg["env"]["frames"])
-    if method == "cam":
-        from aegis.attention import CAMAttention
-
-        return CAMAttention(grid=grid, frames=cfg["env"]["frames"])
+    if method in ("aegis", "cam"):
+        try:
+            from aegis import attention
+        except ImportError as err:
+            raise RuntimeError(
+                f"method {method!r} needs the learned human-attention network "
+                "(aegis.attention), which this version does not ship yet; "
+                "use --method vanilla or --method random"
+            ) from err
+        cls = attention.HumanAttention if method == "aegis" else attention.CAMAttention
+        return cls(grid=grid, frames=cfg["env"]["frames"])
     return None
 
 

@@ -1,0 +1,154 @@
+"""TD3 training throughput: gradient updates/s at batch 16 and env frames/s during training.
+
+    python benchmarks/train_throughput.py [--updates 40] [--frames 600] [--compile]
+
+Part 1 times the guided TD3 update (critic step + actor step + soft target update) of the
+paper's networks, side by side: 1 vs 2 torch threads, channels-last inputs, and
+``torch.compile`` (with ``--compile``). Part 2 runs a short real training run (Vanilla
+TD3, left turn, one update per frame) and prints the share of wall-clock spent collecting
+(env + policy), in the attention network, and in updates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import tempfile
+import time
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded
+from torchrl.objectives import SoftUpdate
+
+from aegis.trainers.config import load_config
+from aegis.trainers.factories import make_td3_loss, make_td3_modules
+
+PAPER_NAIVE = "~13 updates/s (1 thread), ~15 (2 threads) for a plain PyTorch version (issue #4)"
+
+
+def _batch(b: int, memory_format=torch.contiguous_format) -> TensorDict:
+    px = torch.randint(0, 28, (b, 3, 45, 80), dtype=torch.uint8)
+    return TensorDict(
+        {
+            "pixels": px.contiguous(memory_format=memory_format),
+            "action": torch.rand(b, 1) * 2 - 1,
+            "ttc": torch.rand(b, 1) * 5,
+            "next": {
+                "pixels": torch.randint(0, 28, (b, 3, 45, 80), dtype=torch.uint8),
+                "reward": torch.randn(b, 1),
+                "done": torch.zeros(b, 1, dtype=torch.bool),
+                "terminated": torch.zeros(b, 1, dtype=torch.bool),
+            },
+        },
+        [b],
+    )
+
+
+def updates_per_second(
+    threads: int, n: int, *, channels_last: bool = False, compile_: bool = False
+) -> float:
+    torch.set_num_threads(threads)
+    cfg = load_config("td3", scenario="left_turn", overrides=[("method", "vanilla")])
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(cfg, spec)
+    if compile_:
+        actor.module = torch.compile(actor.module)
+        critic.module = torch.compile(critic.module)
+    loss = make_td3_loss(cfg, actor, critic, spec)
+    upd = SoftUpdate(loss, tau=0.001)
+    pa = [p for p in loss.actor_network_params.values(True, True) if p.requires_grad]
+    pc = [p for p in loss.qvalue_network_params.values(True, True) if p.requires_grad]
+    oa, oc = torch.optim.Adam(pa, 5e-4), torch.optim.Adam(pc, 2e-4)
+    mf = torch.channels_last if channels_last else torch.contiguous_format
+    td = _batch(16, mf)
+
+    def one() -> None:
+        lq, _ = loss.value_loss(td)
+        oc.zero_grad(set_to_none=True)
+        lq.backward()
+        oc.step()
+        la, _ = loss.actor_loss(td)
+        oa.zero_grad(set_to_none=True)
+        la.backward()
+        oa.step()
+        upd.step()
+
+    for _ in range(5 if not compile_ else 10):
+        one()
+    t = time.perf_counter()
+    for _ in range(n):
+        one()
+    return n / (time.perf_counter() - t)
+
+
+def training_shares(frames: int) -> dict[str, float]:
+    from aegis.trainers.td3 import train
+
+    with tempfile.TemporaryDirectory() as d:
+        cfg = load_config(
+            "td3",
+            scenario="left_turn",
+            overrides=[
+                ("method", "vanilla"),
+                ("total_frames", str(frames)),
+                ("run_dir", d),
+                ("collector.init_random_frames", "100"),
+                ("logger.backend", "none"),
+                ("eval.every_frames", "1000000"),
+                ("eval.episodes", "1"),
+                ("checkpoint.every_frames", "1000000"),
+                ("checkpoint.replay", "false"),
+            ],
+        )
+        t0 = time.perf_counter()
+        s = train(copy.deepcopy(cfg))
+        wall = time.perf_counter() - t0
+    tm = s["timers"]
+    return {
+        "wall_s": wall,
+        "frames_per_s": s["frames"] / wall,
+        "updates_per_s": s["updates"] / max(tm["update"], 1e-9),
+        "collect_share": tm["collect"] / wall,
+        "update_share": tm["update"] / wall,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--updates", type=int, default=40)
+    p.add_argument("--frames", type=int, default=600)
+    p.add_argument("--compile", action="store_true")
+    args = p.parse_args()
+    rows = [
+        ("TD3 update, 1 thread", updates_per_second(1, args.updates)),
+        ("TD3 update, 2 threads", updates_per_second(2, args.updates)),
+        (
+            "TD3 update, 2 threads, channels-last input",
+            updates_per_second(2, args.updates, channels_last=True),
+        ),
+    ]
+    if args.compile:
+        rows.append(
+            (
+                "TD3 update, 2 threads, torch.compile",
+                updates_per_second(2, args.updates, compile_=True),
+            )
+        )
+    base = rows[0][1]
+    print(f"\nguided-TD3 gradient updates at batch 16 (reference: {PAPER_NAIVE})\n")
+    print(f"{'':48s} {'updates/s':>10s} {'vs 1 thread':>12s}")
+    for name, r in rows:
+        print(f"{name:48s} {r:10.1f} {r / base:12.2f}")
+    torch.set_num_threads(2)
+    sh = training_shares(args.frames)
+    print(f"\nshort training run ({args.frames} frames, 1 update/frame, 2 threads):")
+    print(f"  env frames/s during training  {sh['frames_per_s']:.1f}")
+    print(f"  updates/s inside the loop     {sh['updates_per_s']:.1f}")
+    print(f"  share collecting (env+policy) {sh['collect_share']:.1%}")
+    print(f"  share updating                {sh['update_share']:.1%}")
+    print("  share in the attention network 0.0% (Vanilla: no attention transform)")
+
+
+if __name__ == "__main__":
+    main()
