@@ -4,9 +4,9 @@
 
 Part 1 times the guided TD3 update (critic step + actor step + soft target update) of the
 paper's networks, side by side: 1 vs 2 torch threads, channels-last inputs, and
-``torch.compile`` (with ``--compile``). Part 2 runs a short real training run (Vanilla
-TD3, left turn, one update per frame) and prints the share of wall-clock spent collecting
-(env + policy), in the attention network, and in updates.
+``torch.compile`` (with ``--compile``). Part 2 runs a short real training run (TD3 on the
+left turn, AEGIS by default, one update per frame) and prints the share of wall-clock spent
+collecting (env + policy), in the attention network, and in updates.
 """
 
 from __future__ import annotations
@@ -119,6 +119,9 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=40)
     p.add_argument("--frames", type=int, default=600)
     p.add_argument("--compile", action="store_true")
+    p.add_argument(
+        "--method", default="aegis", help="aegis (with the attention transform) or vanilla"
+    )
     args = p.parse_args()
     rows = [
         ("TD3 update, 1 thread", updates_per_second(1, args.updates)),
@@ -141,13 +144,16 @@ def main() -> None:
     for name, r in rows:
         print(f"{name:48s} {r:10.1f} {r / base:12.2f}")
     torch.set_num_threads(2)
-    sh = training_shares(args.frames)
-    print(f"\nshort training run ({args.frames} frames, 1 update/frame, 2 threads):")
+    sh = training_shares(args.frames, args.method)
+    print(
+        f"\nshort {args.method} training run ({args.frames} frames, 1 update/frame, "
+        "2 threads; attention transform off after the 500-update guidance window):"
+    )
     print(f"  env frames/s during training  {sh['frames_per_s']:.1f}")
     print(f"  updates/s inside the loop     {sh['updates_per_s']:.1f}")
     print(f"  share collecting (env+policy) {sh['collect_share']:.1%}")
     print(f"  share updating                {sh['update_share']:.1%}")
-    print("  share in the attention network 0.0% (Vanilla: no attention transform)")
+    print(f"  share in the attention network {sh['attention_share']:.1%}")
 
 
 if __name__ == "__main__":

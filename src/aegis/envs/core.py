@@ -96,6 +96,8 @@ class DrivingCore:
             att_cams = [c.resized(attention_size[1], attention_size[0]) for c in self.cameras]
             self.att_raster = Rasteriser(scene, att_cams)
         self.instance = instance
+        #: switch the 72×128 attention frames off (zeros) once nobody needs them [bool]
+        self.render_attention = True
         self.fixed_action = fixed_action
         self.static = scenario.static_actors()
         self.world: WorldSnapshot | None = None
@@ -103,6 +105,8 @@ class DrivingCore:
         self.steps = 0
         self._odo0 = 0.0
         self._s_ego = 0.0
+        #: index in ``world.actors`` of the nearest actor in the ego's path (or None)
+        self.lead_index: int | None = None
 
     # ------------------------------------------------------------------ api
     def reset(self, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -169,6 +173,7 @@ class DrivingCore:
     def _path_gap(self) -> tuple[float, float]:
         """(bumper gap [m], closing speed [m/s]) to the nearest actor in the ego's path."""
         a, ego = self.world.actors, self.world.ego
+        self.lead_index = None
         if not len(a):
             return DISTANCE_MAX, 0.0
         path = self.scenario.path
@@ -184,6 +189,7 @@ class DrivingCore:
         gaps = np.where(inpath, ahead - 0.5 * (ego.length + a.length[cand]), np.inf)
         k = int(np.argmin(gaps))
         j = int(cand[k])
+        self.lead_index = j
         v_front = a.speed[j] * math.cos(a.yaw[j] - path.heading_at(float(s[k])))
         return float(max(gaps[k], 0.0)), float(ego.speed - v_front)
 
@@ -219,8 +225,17 @@ class DrivingCore:
             obs["pixels"], obs["instance"] = self.raster.render(ego, actors, instance=True)
         else:
             obs["pixels"] = self.raster.render(ego, actors)
-        if self.att_raster is not None:
-            obs["attention_pixels"] = self.att_raster.render(ego, actors)
+        if self.att_raster is not None and self.render_attention:
+            if self.instance:
+                obs["attention_pixels"], obs["attention_instance"] = self.att_raster.render(
+                    ego, actors, instance=True
+                )
+            else:
+                obs["attention_pixels"] = self.att_raster.render(ego, actors)
+        elif self.att_raster is not None:
+            n = len(self.att_raster.cameras)
+            cam = self.att_raster.cameras[0]
+            obs["attention_pixels"] = np.zeros((n, cam.height, cam.width), np.uint8)
         return obs
 
     def expert_action(self) -> float:

@@ -227,3 +227,23 @@ def load_checkpoint(run: Path) -> dict[str, Any]:
         return torch.load(path, weights_only=True, map_location="cpu")
     except Exception as err:
         raise RuntimeError(f"checkpoint {str(path)!r} is corrupt or incompatible: {err}") from err
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, float | int | str | bool) or x is None:
+        return x
+    return float(x)
+
+
+def run_main(algo: str, train, argv: list[str] | None, description: str) -> int:
+    """Shared ``main``: CLI → ``train(cfg, resume=…)`` → ``summary.yaml`` in the run dir."""
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    cfg, resume = parse_cli(algo, argv, description)
+    summary = train(cfg, resume=resume)
+    log.info("done: %s", {k: v for k, v in summary.items() if k != "timers"})
+    atomic_write_text(
+        Path(summary["run_dir"]) / "summary.yaml", yaml.safe_dump(_plain(summary), sort_keys=False)
+    )
+    return 0

@@ -11,11 +11,9 @@ from __future__ import annotations
 import logging
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import torch
-import yaml
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
@@ -25,8 +23,8 @@ from aegis.trainers.common import (
     Loggers,
     load_checkpoint,
     make_run_dir,
-    parse_cli,
     rng_state,
+    run_main,
     save_checkpoint,
     seed_everything,
     set_rng_state,
@@ -180,16 +178,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    cfg, resume = parse_cli("ppo", argv, __doc__.splitlines()[0])
-    summary = train(cfg, resume=resume)
-    log.info("done: %s", {k: v for k, v in summary.items() if k != "timers"})
-    from aegis.trainers.td3 import _plain
-
-    Path(summary["run_dir"], "summary.yaml").write_text(
-        yaml.safe_dump(_plain(summary), sort_keys=False)
-    )
-    return 0
+    return run_main("ppo", train, argv, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

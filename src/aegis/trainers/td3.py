@@ -13,7 +13,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -26,8 +25,8 @@ from aegis.trainers.common import (
     Loggers,
     load_checkpoint,
     make_run_dir,
-    parse_cli,
     rng_state,
+    run_main,
     save_checkpoint,
     seed_everything,
     set_rng_state,
@@ -203,7 +202,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 }
             )
             if att is not None:
-                metrics["time/attention"] = att.seconds if hasattr(att, "seconds") else 0.0
+                metrics["time/attention"] = getattr(att, "seconds", 0.0)
             if frames >= next_eval:
                 t0 = time.perf_counter()
                 r = evaluate(env, actor, ev["episodes"], max_steps)
@@ -241,22 +240,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    cfg, resume = parse_cli("td3", argv, __doc__.splitlines()[0])
-    summary = train(cfg, resume=resume)
-    log.info("done: %s", {k: v for k, v in summary.items() if k != "timers"})
-    Path(summary["run_dir"], "summary.yaml").write_text(
-        __import__("yaml").safe_dump(_plain(summary), sort_keys=False)
-    )
-    return 0
-
-
-def _plain(x):
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, float | int | str | bool) or x is None:
-        return x
-    return float(x)
+    return run_main("td3", train, argv, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

@@ -4,19 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from aegis.envs.geometry import Path
-from aegis.envs.scenarios.dos_common import (
-    DOSScenario,
-    Walker,
-    crossing_path,
-    parked_actor,
-    walk_path,
-)
-from aegis.envs.sumo_session import SumoSession
+from aegis.envs.scenarios.dos_common import PedestrianDOS, parked_actor
 from aegis.envs.world import Actors
 
 
-class DOS1(DOSScenario):
+class DOS1(PedestrianDOS):
     """Vehicles are parked in the right lane before the mid-block crossing ``M``; the ego
     drives in the left lane. A pedestrian walks along the right sidewalk beyond the parked
     cars (visible early to a driver who looks), steps onto the crossing where the nearest
@@ -40,26 +32,8 @@ class DOS1(DOSScenario):
             "timing": rng.uniform(0.98, 1.15),
         }
 
-    def setup(self) -> None:
-        super().setup()
-        self._cross = crossing_path(self.net, "M")
-
-    def _walk(self) -> Path:
-        p = self.params
-        start, _ = self.lane_point("MC", 0, p["walk"])
-        return walk_path(start, self._cross, from_east=True)
-
-    def populate(self, sim: SumoSession, rng: np.random.Generator) -> None:
-        super().populate(sim, rng)
-        path = self._walk()
-        self._s_conf, s_on = self.conflict(path)
-        self._ped_time = s_on / self.params["ped_speed"]
-
-    def conflict_s(self) -> float:
-        return self._s_conf
-
-    def hidden_travel_time(self) -> float:
-        return self._ped_time
+    def walk_start(self) -> tuple[str, float, bool]:
+        return "MC", self.params["walk"], True
 
     def static_actors(self) -> Actors:
         if not hasattr(self, "params"):
@@ -77,7 +51,3 @@ class DOS1(DOSScenario):
             xy, yaw = self.lane_point("SM", 1, pos)
             parts.append(parked_actor(xy, yaw, 1000 + k, van=van))
         return Actors.concat(parts)
-
-    def release(self, sim: SumoSession) -> None:
-        self.walker = Walker("ped", self._walk(), self.params["ped_speed"])
-        self.walker.spawn(sim, "MC")

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from aegis.envs.geometry import Path
-from aegis.envs.scenarios.dos_common import DOSScenario, Walker, crossing_path, walk_path
+from aegis.envs.scenarios.dos_common import PedestrianDOS
 from aegis.envs.sumo_session import SumoSession
 
 
-class DOS2(DOSScenario):
+class DOS2(PedestrianDOS):
     """Vehicles in the left lane, just ahead of the ego, yield to a pedestrian crossing at
     ``M`` (30 m before the junction) from the far side; they hide the pedestrian from the ego
     in the right lane until it steps out in front of them. The ego must slow on approach.
@@ -33,26 +32,8 @@ class DOS2(DOSScenario):
             "timing": rng.uniform(0.98, 1.15),
         }
 
-    def setup(self) -> None:
-        super().setup()
-        self._cross = crossing_path(self.net, "M")
-
-    def _walk(self) -> Path:
-        p = self.params
-        start, _ = self.lane_point("MS", 0, p["walk"])
-        return walk_path(start, self._cross, from_east=False)
-
-    def populate(self, sim: SumoSession, rng: np.random.Generator) -> None:
-        super().populate(sim, rng)
-        path = self._walk()
-        self._s_conf, s_on = self.conflict(path)
-        self._ped_time = s_on / self.params["ped_speed"]
-
-    def conflict_s(self) -> float:
-        return self._s_conf
-
-    def hidden_travel_time(self) -> float:
-        return self._ped_time
+    def walk_start(self) -> tuple[str, float, bool]:
+        return "MS", self.params["walk"], False
 
     def place(self, sim: SumoSession, rng: np.random.Generator) -> None:
         p = self.params
@@ -70,7 +51,3 @@ class DOS2(DOSScenario):
                 pos=pos,
                 speed=p["ego_speed"] * p["occluder_speed"],
             )
-
-    def release(self, sim: SumoSession) -> None:
-        self.walker = Walker("ped", self._walk(), self.params["ped_speed"])
-        self.walker.spawn(sim, "MS")

@@ -196,6 +196,39 @@ class Walker:
         sim.move_person(self.pid, self.path.point_at(self.s), self.path.heading_at(self.s), moving)
 
 
+class PedestrianDOS(DOSScenario):
+    """A DOS scenario whose hidden actor is a pedestrian crossing at the mid-block crossing
+    ``M``: subclasses say where it starts (:meth:`walk_start`)."""
+
+    def walk_start(self) -> tuple[str, float, bool]:
+        """(sidewalk edge, position on it [m], whether it starts on the east side)."""
+        raise NotImplementedError
+
+    def setup(self) -> None:
+        super().setup()
+        self._cross = crossing_path(self.net, "M")
+
+    def _walk(self) -> Path:
+        edge, pos, from_east = self.walk_start()
+        start, _ = self.lane_point(edge, 0, pos)
+        return walk_path(start, self._cross, from_east=from_east)
+
+    def populate(self, sim: SumoSession, rng: np.random.Generator) -> None:
+        super().populate(sim, rng)
+        self._s_conf, s_on = self.conflict(self._walk())
+        self._ped_time = s_on / self.params["ped_speed"]
+
+    def conflict_s(self) -> float:
+        return self._s_conf
+
+    def hidden_travel_time(self) -> float:
+        return self._ped_time
+
+    def release(self, sim: SumoSession) -> None:
+        self.walker = Walker("ped", self._walk(), self.params["ped_speed"])
+        self.walker.spawn(sim, self.walk_start()[0])
+
+
 def parked_actor(xy: np.ndarray, yaw: float, inst: int, *, van: bool) -> Actors:
     """One static parked vehicle (class car; vans are taller)."""
     length, width, height = (5.2, 2.0, 2.2) if van else (4.5, 1.8, 1.5)

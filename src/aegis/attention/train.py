@@ -1,0 +1,155 @@
+"""Train the human-attention U-Net: ``python -m aegis.attention.train --data data/gaze``.
+
+BCE against the 10-frame gaze maps; splits by participant *and* town — train: participants
+0–13 in the train towns; validation (early stopping): participants 14–15, train towns;
+test (``aegis.attention.evaluate``): participants 16–19 in the unseen test towns. The best
+validation checkpoint is written atomically with its metadata (and a model card).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from aegis.attention.dataset import load_dataset
+from aegis.attention.gaze_maps import gaze_maps, window_points
+from aegis.attention.model_io import WEIGHTS, save_model
+from aegis.attention.unet import AttentionUNet
+
+log = logging.getLogger(__name__)
+
+SPLITS = {"train": (range(0, 14), 0), "val": (range(14, 16), 0), "test": (range(16, 20), 1)}
+
+
+def split_index(data, name: str) -> torch.Tensor:
+    """Row indices of a split (participants × town)."""
+    if name not in SPLITS:
+        raise ValueError(f"unknown split {name!r}; valid: {sorted(SPLITS)}")
+    people, town = SPLITS[name]
+    mask = torch.isin(data["participant"], torch.tensor(list(people))) & (data["town"] == town)
+    return torch.nonzero(mask).squeeze(-1)
+
+
+def batch(data, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    pts, ok = window_points(data, idx)
+    maps, fix = gaze_maps(pts, ok)
+    return data["frame"][idx], maps, fix
+
+
+def val_loss(model: AttentionUNet, data, idx: torch.Tensor, bs: int = 64) -> float:
+    model.eval()
+    tot, n = 0.0, 0
+    with torch.no_grad():
+        for i in range(0, idx.numel(), bs):
+            x, y, _ = batch(data, idx[i : i + bs])
+            tot += float(F.binary_cross_entropy_with_logits(model.logits(x), y, reduction="sum"))
+            n += y.numel()
+    model.train()
+    return tot / max(n, 1)
+
+
+def train(
+    data_dir: Path,
+    out: Path,
+    *,
+    width: int,
+    epochs: int,
+    frames_per_epoch: int,
+    batch_size: int,
+    lr: float,
+    patience: int,
+    seed: int,
+    val_frames: int,
+) -> dict:
+    torch.manual_seed(seed)
+    data = load_dataset(data_dir)
+    tr, va = split_index(data, "train"), split_index(data, "val")
+    if tr.numel() == 0 or va.numel() == 0:
+        raise ValueError(
+            f"dataset {str(data_dir)!r} lacks train/val participants in the "
+            "train town (record participants 0-15 in --towns train)"
+        )
+    g = torch.Generator().manual_seed(seed)
+    va = va[torch.randperm(va.numel(), generator=g)[:val_frames]]
+    model = AttentionUNet(width=width)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    best, best_epoch, history = float("inf"), -1, []
+    t0 = time.perf_counter()
+    for epoch in range(epochs):
+        order = tr[torch.randperm(tr.numel(), generator=g)[:frames_per_epoch]]
+        run = 0.0
+        for i in range(0, order.numel(), batch_size):
+            x, y, _ = batch(data, order[i : i + batch_size])
+            loss = F.binary_cross_entropy_with_logits(model.logits(x), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            run += float(loss.detach()) * x.shape[0]
+        v = val_loss(model, data, va)
+        history.append({"epoch": epoch, "train_bce": run / order.numel(), "val_bce": v})
+        log.info("epoch %d train %.5f val %.5f", epoch, run / order.numel(), v)
+        if v < best:
+            best, best_epoch = v, epoch
+            save_model(model, out, {"val_bce": v, "epoch": epoch, "width": width})
+        elif epoch - best_epoch >= patience:
+            log.info("early stop at epoch %d (best %d)", epoch, best_epoch)
+            break
+    return {
+        "best_val_bce": best,
+        "best_epoch": best_epoch,
+        "history": history,
+        "seconds": time.perf_counter() - t0,
+        "train_frames": int(tr.numel()),
+        "width": width,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--out", type=Path, default=WEIGHTS)
+    p.add_argument("--width", type=int, default=24)
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--frames-per-epoch", type=int, default=4000)
+    p.add_argument("--val-frames", type=int, default=1500)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--patience", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2)
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    torch.set_num_threads(args.threads)
+    res = train(
+        args.data,
+        args.out,
+        width=args.width,
+        epochs=args.epochs,
+        frames_per_epoch=args.frames_per_epoch,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        patience=args.patience,
+        seed=args.seed,
+        val_frames=args.val_frames,
+    )
+    res["command"] = "python -m aegis.attention.train " + shlex.join(sys.argv[1:])
+    (args.out.parent / f"{args.out.stem}.train.json").write_text(json.dumps(res, indent=1))
+    log.info(
+        "best val BCE %.5f at epoch %d (%.0f s)",
+        res["best_val_bce"],
+        res["best_epoch"],
+        res["seconds"],
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,67 @@
+"""``HumanAttention``: the frozen attention U-Net as a TorchRL transform.
+
+Reads the 72×128 attention frames (``attention_pixels``, one per camera) and writes
+``human_attention`` on a configurable grid (the policy's token grid by default), batched and
+without gradients. Multi-camera rigs are predicted per camera and placed side by side, as the
+policy does. Switched off (``enabled = False``) it writes zeros, costs nothing, and tells the
+env to stop rendering the 72×128 frames.
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+import torch.nn.functional as F
+
+from aegis.attention.model_io import load_human_attention
+from aegis.envs.transforms import AttentionMapTransform
+
+
+class HumanAttention(AttentionMapTransform):
+    """Attach learned human attention maps.
+
+    Args:
+        grid: output map size ``(h, w)`` (area-averaged from 72×(128·n_cameras)).
+        weights: weights file (default: the shipped weights).
+        in_key: the 72×128 frames ``(..., n_cameras, 72, 128)``.
+        out_key: output key.
+        frames: unused (kept for a uniform factory signature).
+    """
+
+    def __init__(
+        self,
+        *,
+        grid: tuple[int, int],
+        weights=None,
+        in_key: str = "attention_pixels",
+        out_key: str = "human_attention",
+        frames: int = 3,
+    ) -> None:
+        super().__init__(grid=grid, in_key=in_key, out_key=out_key)
+        self.net = load_human_attention(weights)
+        self.seconds = 0.0
+        self._enabled = True
+
+    @property
+    def enabled(self) -> bool:
+        return getattr(self, "_enabled", True)
+
+    @enabled.setter
+    def enabled(self, value: bool) -> None:
+        self._enabled = bool(value)
+        try:
+            core = self.parent.base_env.core
+        except AttributeError:  # not attached to an aegis env (yet)
+            return
+        core.render_attention = self._enabled
+
+    def compute(self, frames: torch.Tensor) -> torch.Tensor:
+        t0 = time.perf_counter()
+        lead, (n, h, w) = frames.shape[:-3], frames.shape[-3:]
+        x = frames.reshape(-1, h, w)
+        maps = self.net(x).reshape(-1, n, h, w)
+        maps = maps.permute(0, 2, 1, 3).reshape(-1, 1, h, n * w)  # cameras side by side
+        out = F.adaptive_avg_pool2d(maps, self.grid)[:, 0]
+        self.seconds += time.perf_counter() - t0
+        return out.reshape(*lead, *self.grid)
