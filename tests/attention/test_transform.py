@@ -93,5 +93,5 @@ def test_shipped_weights_load():
 def test_corrupt_weights_named(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
-    with pytest.raises(RuntimeError, match="bad.pt"):
+    with pytest.raises(RuntimeError, match=r"bad\.pt"):
         load_human_attention(bad)

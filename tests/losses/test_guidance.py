@@ -180,3 +180,16 @@ def test_vanilla_td3_has_zero_attention_term():
     assert loss.guidance is None
     out = loss(_batch())
     assert out["loss_attention"].item() == 0.0
+
+
+def test_guided_actor_loss_equals_torchrl_td3_actor_loss():
+    from torchrl.objectives import TD3Loss
+
+    torch.manual_seed(0)
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(CFG, spec)
+    loss = make_td3_loss(CFG, actor, critic, spec)
+    td = _batch()
+    ours = loss.actor_terms(td)["loss_actor"]
+    theirs, _ = TD3Loss.actor_loss(loss, td)
+    torch.testing.assert_close(ours, theirs)
