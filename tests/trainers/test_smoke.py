@@ -135,3 +135,33 @@ def test_killed_run_resumes(tmp_path):
     assert done["updates"] > killed["updates"]
     assert int(done["loss"]["guidance.updates"]) == done["updates"]
     assert done["episodes"] >= killed["episodes"]
+
+
+def test_td3_aegis_with_shipped_attention(tmp_path):
+    from aegis.attention.model_io import WEIGHTS
+
+    if not WEIGHTS.exists():
+        pytest.skip("shipped human-attention weights not present")
+    run = tmp_path / "aegis"
+    r = _run(
+        [
+            "aegis.trainers.td3",
+            "--scenario",
+            "left_turn",
+            "--method",
+            "aegis",
+            "--total-frames",
+            "150",
+            "--run-dir",
+            str(run),
+            "--collector.init_random_frames=50",
+            "--optim.utd_ratio=0.2",
+            "--loss.guidance_updates=10",
+            "--eval.every_frames=1000",
+            *TD3_FAST,
+        ]
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    ck = _ckpt(run)
+    assert int(ck["loss"]["guidance.updates"]) == ck["updates"] >= 10
+    assert "attention targets switched off" in r.stderr

@@ -33,6 +33,7 @@ def make_env(
         case=e["case"] if case is None else case,
         config=e.get("scenario_config") or None,
         fixed_action=fixed_action,
+        attention=cfg["method"] == "aegis",  # 72×128 frames for the human-attention network
     )
     return TransformedEnv(
         base,
