@@ -165,10 +165,17 @@ class DrivingCore:
             self._s_ego = self.scenario.path.project_near(xy, self._s_ego)
 
     def ego_box(self) -> np.ndarray:
+        """Ego footprint corners ``(4, 2)`` [m] (same order as ``box_corners``)."""
         ego = self.world.ego
-        return box_corners(
-            ego.xy[None], np.array([ego.yaw]), np.array([ego.length]), np.array([ego.width])
-        )[0]
+        c, s = math.cos(ego.yaw), math.sin(ego.yaw)
+        hl, hw = 0.5 * ego.length, 0.5 * ego.width
+        x, y = float(ego.xy[0]), float(ego.xy[1])
+        return np.array(
+            [
+                [x + sf * hl * c - sl * hw * s, y + sf * hl * s + sl * hw * c]
+                for sf, sl in ((1, -1), (-1, -1), (-1, 1), (1, 1))
+            ]
+        )
 
     def _path_gap(self) -> tuple[float, float]:
         """(bumper gap [m], closing speed [m/s]) to the nearest actor in the ego's path."""

@@ -5,6 +5,7 @@ All coordinates are world metres [m], angles radians counter-clockwise from +x.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -92,6 +93,8 @@ class Path:
         object.__setattr__(self, "_len2", seg_len2)
         object.__setattr__(self, "_seg", np.sqrt(seg_len2))
         object.__setattr__(self, "cumlen", np.concatenate([[0.0], np.cumsum(np.sqrt(seg_len2))]))
+        object.__setattr__(self, "_cum_list", self.cumlen.tolist())
+        object.__setattr__(self, "_headings", np.arctan2(ab[:, 1], ab[:, 0]).tolist())
 
     @property
     def length(self) -> float:
@@ -149,10 +152,8 @@ class Path:
 
     def heading_at(self, s: float) -> float:
         """Tangent heading [rad] at arc length ``s`` [m]."""
-        cl = self.cumlen
-        k = int(np.clip(np.searchsorted(cl, s, side="right") - 1, 0, len(cl) - 2))
-        d = self.points[k + 1] - self.points[k]
-        return float(np.arctan2(d[1], d[0]))
+        k = bisect.bisect_right(self._cum_list, float(s)) - 1
+        return self._headings[min(max(k, 0), len(self._headings) - 1)]
 
 
 def polyline_intersection(p: np.ndarray, q: np.ndarray) -> np.ndarray | None:

@@ -79,8 +79,20 @@ class Rasteriser:
         self._build_ground()
         self._build_prisms()
         self._sky = [c.sky_mask() for c in self.cameras]
+        self._near_key: bytes | None = None
         self._K = [c.intrinsics for c in self.cameras]
         self._planes = [self._frustum(K) for K in self._K]
+        # columns: near (z), right, left, bottom, top plane normals in camera coordinates
+        self._plane_mat = [
+            np.array(
+                [
+                    [0.0, nx[0], -nx[0], 0.0, 0.0],
+                    [0.0, 0.0, 0.0, ny[0], -ny[0]],
+                    [1.0, nx[1], nx[1], ny[1], ny[1]],
+                ]
+            )
+            for nx, ny in self._planes
+        ]
         self._Kinv = [np.linalg.inv(K) for K in self._K]
         self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
         self._band = [
@@ -155,18 +167,23 @@ class Rasteriser:
     def _gather(self, ego: EgoState, actors: Actors) -> tuple[np.ndarray, ...]:
         d = self._s_ctr - ego.xy[None]
         near = np.flatnonzero((d**2).sum(1) < (self.max_range + self._s_rad) ** 2)
-        na, ns = len(actors), near.size
-        if na == 0:
-            return (
+        key = near.tobytes()
+        if key != self._near_key:  # the static set changes rarely: cache its arrays
+            self._near_key = key
+            self._near = (
                 self._s_verts[near],
                 self._s_ctr[near],
                 self._s_cls[near],
-                np.zeros(ns, np.int64),
+                np.zeros(near.size, np.int64),
                 self._s_sph[near],
             )
+        if len(actors) == 0:
+            return self._near
+        s_verts, s_ctr, s_cls, _, s_sph = self._near
+        na, ns = len(actors), near.size
         n = ns + na
         verts = np.empty((n, 2 * _K, 3))
-        verts[:ns] = self._s_verts[near]
+        verts[:ns] = s_verts
         corners = actors.corners()  # (A, 4, 2)
         av = verts[ns:]
         av[:, :4, :2] = corners
@@ -174,12 +191,12 @@ class Rasteriser:
         av[:, _K:, :2] = av[:, :_K, :2]
         av[:, :_K, 2] = 0.0
         av[:, _K:, 2] = actors.height[:, None]
-        ctr = np.concatenate([self._s_ctr[near], actors.xy])
-        cls = np.concatenate([self._s_cls[near], actors.cls])
+        ctr = np.concatenate([s_ctr, actors.xy])
+        cls = np.concatenate([s_cls, actors.cls])
         inst = np.zeros(n, np.int64)
         inst[ns:] = actors.inst
         sph = np.empty((n, 4))
-        sph[:ns] = self._s_sph[near]
+        sph[:ns] = s_sph
         h = 0.5 * actors.height
         sph[ns:, :2] = actors.xy
         sph[ns:, 2] = h
@@ -255,20 +272,14 @@ class Rasteriser:
             return
         Km = self._K[k]
         fx, _cx, _fy, _cy = Km[0, 0], Km[0, 2], Km[1, 1], Km[1, 2]
-        # bounding-sphere frustum cull, then exact per-vertex work on the survivors only
+        # bounding-sphere frustum cull (near + 4 side planes as one product), then exact
+        # per-vertex work on the survivors only; objects under half a pixel are skipped
         t = -R @ c
         sc = sph[:, :3] @ R.T + t
         r = sph[:, 3]
-        nx, ny = self._planes[k]
-        keep = (
-            (sc[:, 2] + r > _NEAR)
-            & (nx[0] * sc[:, 0] + nx[1] * sc[:, 2] >= -r)
-            & (-nx[0] * sc[:, 0] + nx[1] * sc[:, 2] >= -r)
-            & (ny[0] * sc[:, 1] + ny[1] * sc[:, 2] >= -r)
-            & (-ny[0] * sc[:, 1] + ny[1] * sc[:, 2] >= -r)
-        )
-        # objects smaller than half a pixel are skipped
-        keep &= fx * r >= 0.5 * np.maximum(sc[:, 2], _NEAR)
+        d = sc @ self._plane_mat[k]  # (N, 5) signed distances
+        d[:, 0] -= _NEAR
+        keep = (d >= -r[:, None]).all(axis=1) & (fx * r >= 0.5 * np.maximum(sc[:, 2], _NEAR))
         if not keep.any():
             return
         ctr, cls, inst = ctr[keep], cls[keep], inst[keep]
@@ -311,6 +322,7 @@ class Rasteriser:
             return
         ids = np.array([i for i, _ in items])
         dist = ((ctr[ids] - c[None, :2]) ** 2).sum(1)
+        cls_l, inst_l = cls.tolist(), inst.tolist()
         # far → near; consecutive objects of one class and instance share one fillPoly call
         # (same colour, so their order within the run does not matter)
         run: list[np.ndarray] = []
@@ -319,7 +331,7 @@ class Rasteriser:
             i, pts = items[j]
             if len(pts) < 3:
                 continue
-            key = (int(cls[i]), int(inst[i]))
+            key = (cls_l[i], inst_l[i])
             if key != run_key and run:
                 self._fill(dst, dst_i, run, run_key)
                 run = []
