@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import logging
 import time
 from typing import Any
 
@@ -13,6 +14,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from aegis.envs.transforms import AttentionMapTransform, RandomAttention
 from aegis.trainers.factories import machine_grid
+
+log = logging.getLogger(__name__)
 
 
 class EpisodeStats:
@@ -103,3 +106,42 @@ def evaluate(env: EnvBase, policy, episodes: int, max_steps: int) -> dict[str, f
     res["seconds"] = time.perf_counter() - t0
     res["steps"] = steps
     return res
+
+
+def switch_off_targets(att: AttentionMapTransform | None, loss, cfg: dict[str, Any]) -> None:
+    """Turn the target-map transform off once the guidance window is over."""
+    if att is None or not cfg["attention"]["switch_off"] or not att.enabled:
+        return
+    if loss.guidance is None or not loss.guidance.active:
+        att.enabled = False
+        log.info(
+            "attention targets switched off after %d updates",
+            int(loss.guidance.updates) if loss.guidance is not None else 0,
+        )
+
+
+def final_summary(
+    env,
+    actor,
+    loggers,
+    cfg: dict[str, Any],
+    *,
+    frames: int,
+    updates: int,
+    stats: EpisodeStats,
+    timers: dict[str, float],
+    att,
+) -> dict[str, Any]:
+    """Closing evaluation (logged at the last frame) and the run summary."""
+    max_steps = env.base_env.scenario.config["time_limit"] + 5
+    r = evaluate(env, actor, cfg["eval"]["episodes"], max_steps)
+    loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
+    return {
+        "eval": r,
+        "frames": frames,
+        "updates": updates,
+        "episodes": stats.episodes,
+        "timers": timers,
+        "train": stats.summary(),
+        "attention_seconds": getattr(att, "seconds", 0.0),
+    }

@@ -30,7 +30,13 @@ from aegis.trainers.common import (
     set_rng_state,
 )
 from aegis.trainers.factories import make_env, make_ppo_loss, make_ppo_modules, set_torch_threads
-from aegis.trainers.loop import EpisodeStats, add_attention, evaluate
+from aegis.trainers.loop import (
+    EpisodeStats,
+    add_attention,
+    evaluate,
+    final_summary,
+    switch_off_targets,
+)
 
 log = logging.getLogger(__name__)
 
@@ -129,13 +135,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                     updates += 1
             metrics.update({f"losses/{k}": float(out[k].detach()) for k in _TERMS})
             timers["update"] += time.perf_counter() - t0
-            if (
-                att is not None
-                and cfg["attention"]["switch_off"]
-                and att.enabled
-                and (loss.guidance is None or not loss.guidance.active)
-            ):
-                att.enabled = False
+            switch_off_targets(att, loss, cfg)
             s = stats.summary()
             metrics.update({f"train/{k}": v for k, v in s.items()})
             metrics.update(
@@ -159,15 +159,18 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 episodes=stats.episodes, success=f"{s.get('success', 0.0):.2f}", updates=updates
             )
             t_last = time.perf_counter()
-        r = evaluate(env, actor, ev["episodes"], max_steps)
-        loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
         summary.update(
-            eval=r,
-            frames=frames,
-            updates=updates,
-            episodes=stats.episodes,
-            timers=timers,
-            train=stats.summary(),
+            final_summary(
+                env,
+                actor,
+                loggers,
+                cfg,
+                frames=frames,
+                updates=updates,
+                stats=stats,
+                timers=timers,
+                att=att,
+            )
         )
     finally:
         bar.close()
