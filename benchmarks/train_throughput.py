@@ -82,7 +82,7 @@ def updates_per_second(
     return n / (time.perf_counter() - t)
 
 
-def training_shares(frames: int) -> dict[str, float]:
+def training_shares(frames: int, method: str) -> dict[str, float]:
     from aegis.trainers.td3 import train
 
     with tempfile.TemporaryDirectory() as d:
@@ -90,7 +90,7 @@ def training_shares(frames: int) -> dict[str, float]:
             "td3",
             scenario="left_turn",
             overrides=[
-                ("method", "vanilla"),
+                ("method", method),
                 ("total_frames", str(frames)),
                 ("run_dir", d),
                 ("collector.init_random_frames", "100"),
@@ -111,6 +111,7 @@ def training_shares(frames: int) -> dict[str, float]:
         "updates_per_s": s["updates"] / max(tm["update"], 1e-9),
         "collect_share": tm["collect"] / wall,
         "update_share": tm["update"] / wall,
+        "attention_share": s.get("attention_seconds", 0.0) / wall,
     }
 
 
