@@ -73,7 +73,9 @@ def test_import_real_gaze(data_dir, tmp_path):
     assert res["matched"] == 1 and res["rows"] == 2
     td2 = load_dataset(data_dir)
     assert torch.allclose(td2["gaze"][0], torch.tensor([0.25, 0.75]))
+    assert "real eye-tracking" in (data_dir / "card.md").read_text()
     (data_dir / "real_gaze.pt").unlink()
+    write_card(data_dir, synthetic=True, command="test")
 
 
 def test_import_reports_every_problem_with_file_and_line(data_dir, tmp_path):

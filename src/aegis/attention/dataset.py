@@ -162,4 +162,10 @@ def import_gaze_csv(root: str | Path, csv_path: str | Path) -> dict:
     tmp = root / ".real_gaze.pt.tmp"
     torch.save({"gaze": torch.nan_to_num(gaze, nan=0.5), "valid": valid}, tmp)
     os.replace(tmp, root / "real_gaze.pt")
+    write_card(
+        root,
+        synthetic=False,
+        command=f"import_gaze_csv({str(csv_path)!r})",
+        extra={"real_gaze_rows": len(seen), "real_gaze_matched": int(valid.sum())},
+    )
     return {"rows": len(seen), "matched": int(valid.sum()), "frames": td.shape[0]}

@@ -22,14 +22,12 @@ def sigma_px(width: int = 128, height: int = 72, hfov: float = 90.0) -> float:
 
 def window_points(data, idx: torch.Tensor, history: int = HISTORY) -> tuple[torch.Tensor, ...]:
     """Gaze points ``(B, history, 2)`` (normalised) and their validity for rows ``idx``."""
-    n = data["episode"].shape[0]
     rows = idx[:, None] - torch.arange(history)[None]
     ok = rows >= 0
     rows = rows.clamp_min(0)
     ok &= data["episode"][rows] == data["episode"][idx][:, None]
     ok &= data["camera"][rows] == data["camera"][idx][:, None]
     ok &= data["gaze_valid"][rows]
-    del n
     return data["gaze"][rows], ok
 
 

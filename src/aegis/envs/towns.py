@@ -132,8 +132,7 @@ class _Placer:
     def clear(self, shape: tuple, margin: float) -> bool:
         pts = np.asarray((*shape, tuple(np.mean(shape, axis=0))))
         for path, half in self.corridors:
-            _, d = path.project(pts)
-            s, _ = path.project(pts)
+            s, d = path.project(pts)
             inside = (s > 0.5) & (s < path.length - 0.5)
             if np.any(inside & (np.abs(d) < half + margin)):
                 return False

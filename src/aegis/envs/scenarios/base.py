@@ -158,7 +158,3 @@ class Scenario(ABC):
         return self.accel_to_action(
             gain * (v_target - v), max_accel=e["max_accel"], max_brake=e["max_brake"]
         )
-
-    def depart_pos(self, s: float) -> float:
-        """Lane position on the first edge of arc length ``s`` (front bumper) [m]."""
-        return float(s)
