@@ -11,6 +11,7 @@ from gymnasium import spaces
 from aegis.envs import classes as C
 from aegis.envs.core import ATTENTION_SIZE, POLICY_SIZE, DrivingCore
 from aegis.envs.scenarios import make_scenario
+from aegis.viz.frames import compose_frame
 
 
 class DrivingEnv(gym.Env):
@@ -84,8 +85,6 @@ class DrivingEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array" or self.core.world is None:
             return None
-        from aegis.viz.frames import compose_frame
-
         return compose_frame(self.core)
 
     def close(self) -> None:

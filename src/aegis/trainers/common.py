@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 import yaml
+from torchrl.record.loggers import CSVLogger
 
 from aegis.trainers.config import load_config
 
@@ -113,8 +114,6 @@ class Loggers:
     """TorchRL loggers (wandb — offline unless the user is logged in — and csv) together."""
 
     def __init__(self, cfg: dict[str, Any], run: Path) -> None:
-        from torchrl.record.loggers import CSVLogger
-
         self.loggers = []
         lc = cfg["logger"]
         name = run.name

@@ -1,1 +1,3 @@
 """Overlays, frames and videos a person can look at."""
+
+from __future__ import annotations

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import libsumo
 import numpy as np
 
 from aegis.envs.scenarios.base import Scenario
@@ -80,8 +81,6 @@ class CarFollowing(Scenario):
             self._rate = lc["accel"]
 
     def control(self, sim: SumoSession, world: WorldSnapshot, step: int) -> None:
-        import libsumo
-
         dt = sim.step_length
         self._timer -= dt
         if self._timer <= 0:

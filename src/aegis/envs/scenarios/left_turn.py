@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import libsumo
 import numpy as np
 
-from aegis.envs.geometry import polyline_intersection
+from aegis.envs.geometry import Path, polyline_intersection
 from aegis.envs.scenarios.base import Scenario, route_path
 from aegis.envs.sumo_session import SumoSession
 from aegis.envs.world import WorldSnapshot
@@ -70,8 +71,6 @@ class LeftTurn(Scenario):
             )
         exit_lane = self.net.getEdge("CW").getLanes()[self.path_lanes[-1]]
         shape = np.asarray(exit_lane.getShape())
-        from aegis.envs.geometry import Path
-
         goal_pt = Path(shape).point_at(self.config["goal_after"])
         self._goal_s = float(self.path.project(goal_pt[None])[0][0])
         self._nc_len = edge.getLength()
@@ -127,8 +126,6 @@ class LeftTurn(Scenario):
         sim.add_vehicle(
             vid, ["NC", "CS"], type_id="car", lane=lane, pos=front, speed=0.0, speed_mode=0
         )
-        import libsumo
-
         libsumo.vehicle.setSpeed(vid, self._v_on)
         self._lane_of[vid] = lane
 
