@@ -4,8 +4,9 @@
 
 Rows: raw libsumo stepping of the same scene (the ceiling), raw libsumo + reading the scene
 through subscriptions, the rasteriser alone (per 45×80 camera frame), our gymnasium env with
-rendering, the TorchRL env (``rollout``), a TorchRL ``MultiSyncCollector`` with 2 worker
-processes, and highway-env ``intersection-v0`` as the peer reference (if installed).
+rendering, the TorchRL env (``rollout``, which stacks all steps at the end), a TorchRL
+``Collector`` in this process, a ``MultiSyncCollector`` with 2 worker processes, and
+highway-env ``intersection-v0`` as the peer reference (if installed).
 """
 
 from __future__ import annotations
@@ -90,6 +91,28 @@ def torchrl_env(scenario: str, n: int) -> float:
         env.close()
 
 
+def torchrl_single_collector(scenario: str, n: int) -> float:
+    """A TorchRL ``Collector`` in this process (preallocated buffers, no final stack)."""
+    from torchrl.collectors import Collector
+
+    env = AegisEnv(scenario)
+    col = Collector(env, policy=None, frames_per_batch=200, total_frames=n + 400)
+    try:
+        it = iter(col)
+        next(it)
+        next(it)
+        t = time.perf_counter()
+        frames = 0
+        for batch in it:
+            frames += batch.numel()
+            if frames >= n:
+                break
+        return frames / (time.perf_counter() - t)
+    finally:
+        col.shutdown()
+        env.close()
+
+
 def torchrl_collector(scenario: str, n: int, workers: int = 2) -> float:
     from torchrl.collectors import MultiSyncCollector
 
@@ -147,7 +170,8 @@ def main() -> None:
     r_rate, n_cam = render_only(args.scenario, n)
     rows.append((f"rasteriser only ({n_cam} camera(s) of 45x80)", r_rate))
     rows.append((f"gymnasium {env_id} (with rendering)", gym_env(env_id, n)))
-    rows.append(("TorchRL AegisEnv.rollout", torchrl_env(args.scenario, n)))
+    rows.append(("TorchRL AegisEnv.rollout (stacks at the end)", torchrl_env(args.scenario, n)))
+    rows.append(("TorchRL Collector, in process", torchrl_single_collector(args.scenario, n)))
     if not args.no_collector:
         rows.append(("TorchRL MultiSyncCollector, 2 workers", torchrl_collector(args.scenario, n)))
     rows.append(("highway-env intersection-v0 (peer)", highway_intersection(min(n, 300))))
