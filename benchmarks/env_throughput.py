@@ -91,12 +91,8 @@ def torchrl_env(scenario: str, n: int) -> float:
         env.close()
 
 
-def torchrl_single_collector(scenario: str, n: int) -> float:
-    """A TorchRL ``Collector`` in this process (preallocated buffers, no final stack)."""
-    from torchrl.collectors import Collector
-
-    env = AegisEnv(scenario)
-    col = Collector(env, policy=None, frames_per_batch=200, total_frames=n + 400)
+def _collector_rate(col, n: int) -> float:
+    """Frames/s of a collector after two warm-up batches (start-up, town load excluded)."""
     try:
         it = iter(col)
         next(it)
@@ -110,6 +106,18 @@ def torchrl_single_collector(scenario: str, n: int) -> float:
         return frames / (time.perf_counter() - t)
     finally:
         col.shutdown()
+
+
+def torchrl_single_collector(scenario: str, n: int) -> float:
+    """A TorchRL ``Collector`` in this process (preallocated buffers, no final stack)."""
+    from torchrl.collectors import Collector
+
+    env = AegisEnv(scenario)
+    try:
+        return _collector_rate(
+            Collector(env, policy=None, frames_per_batch=200, total_frames=n + 400), n
+        )
+    finally:
         env.close()
 
 
@@ -117,22 +125,12 @@ def torchrl_collector(scenario: str, n: int, workers: int = 2) -> float:
     from torchrl.collectors import MultiSyncCollector
 
     make = functools.partial(AegisEnv, scenario)
-    col = MultiSyncCollector(
-        [make] * workers, policy=None, frames_per_batch=200, total_frames=n + 400
+    return _collector_rate(
+        MultiSyncCollector(
+            [make] * workers, policy=None, frames_per_batch=200, total_frames=n + 400
+        ),
+        n,
     )
-    try:
-        it = iter(col)
-        next(it)  # start-up (process spawn, town load) excluded
-        next(it)
-        t = time.perf_counter()
-        frames = 0
-        for batch in it:
-            frames += batch.numel()
-            if frames >= n:
-                break
-        return frames / (time.perf_counter() - t)
-    finally:
-        col.shutdown()
 
 
 def highway_intersection(n: int) -> float | None:
