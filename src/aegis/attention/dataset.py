@@ -104,7 +104,14 @@ def write_card(root: Path, *, synthetic: bool, command: str, extra: dict | None 
     }
     (root / "card.json").write_text(json.dumps(card, indent=1))
     lines = [f"# {card['name']}", "", f"**Gaze source: {card['gaze_source']}.**", ""]
-    lines += [f"- {k}: {v}" for k, v in card.items() if k not in ("name", "gaze_source")]
+    lines += [
+        f"- {k}: {v}"
+        for k, v in card.items()
+        if k not in ("name", "gaze_source", "participant_parameters")
+    ]
+    if "participant_parameters" in card:
+        lines += ["", "## Simulated participants (synthetic observers)", ""]
+        lines += [f"- {row}" for row in card["participant_parameters"]]
     (root / "card.md").write_text("\n".join(lines) + "\n")
     return card
 

@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from aegis.attention.dataset import SCENARIO_IDS, TOWN_IDS, shard_dirs, write_card, write_shard
 from aegis.attention.drivers import HumanDriver
-from aegis.attention.observers import GazeObserver, participants
+from aegis.attention.observers import GazeObserver, participant_table, participants
 from aegis.envs.core import ATTENTION_SIZE, DrivingCore
 from aegis.envs.scenarios import make_scenario
 
@@ -154,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         args.out,
         synthetic=True,
         command="python -m aegis.attention.record " + shlex.join(sys.argv[1:]),
+        extra={"participant_parameters": participant_table()},
     )
     log.info("wrote %d frames; dataset now holds %d frames (SYNTHETIC gaze)", n, card["frames"])
     return 0

@@ -246,6 +246,3 @@ class SumoSession:
     def ego_collided(self) -> bool:
         """True when SUMO's own collision list names the ego this step."""
         return any("ego" in (c.collider, c.victim) for c in libsumo.simulation.getCollisions())
-
-    def instance_of(self, actor_id: str) -> int:
-        return self._info[actor_id].inst
