@@ -87,11 +87,19 @@ def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTrans
     return t
 
 
-def evaluate(env: EnvBase, policy, episodes: int, max_steps: int) -> dict[str, float]:
-    """Deterministic rollouts; success, collision, return, survival distance, TTC, time."""
+def evaluate(
+    env: EnvBase, policy, episodes: int, max_steps: int, att: AttentionMapTransform | None = None
+) -> dict[str, float]:
+    """Deterministic rollouts; success, collision, return, survival distance, TTC, time.
+
+    Driving evaluation needs no attention targets: ``att`` is switched off meanwhile.
+    """
     out = collections.defaultdict(float)
     t0 = time.perf_counter()
     steps = 0
+    was_on = att is not None and att.enabled
+    if was_on:
+        att.enabled = False
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         for _ in range(episodes):
             r = env.rollout(max_steps, policy, break_when_any_done=True)
@@ -102,6 +110,8 @@ def evaluate(env: EnvBase, policy, episodes: int, max_steps: int) -> dict[str, f
             out["travelled"] += float(nxt["travelled"][-1])
             out["ttc"] += float(nxt["ttc"].mean())
             steps += r.numel()
+    if was_on:
+        att.enabled = True
     res = {k: v / episodes for k, v in out.items()}
     res["seconds"] = time.perf_counter() - t0
     res["steps"] = steps
@@ -134,7 +144,7 @@ def final_summary(
 ) -> dict[str, Any]:
     """Closing evaluation (logged at the last frame) and the run summary."""
     max_steps = env.base_env.scenario.config["time_limit"] + 5
-    r = evaluate(env, actor, cfg["eval"]["episodes"], max_steps)
+    r = evaluate(env, actor, cfg["eval"]["episodes"], max_steps, att)
     loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
     return {
         "eval": r,

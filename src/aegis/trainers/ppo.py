@@ -147,7 +147,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             )
             if frames >= next_eval:
                 t0 = time.perf_counter()
-                r = evaluate(env, actor, ev["episodes"], max_steps)
+                r = evaluate(env, actor, ev["episodes"], max_steps, att)
                 timers["eval"] += time.perf_counter() - t0
                 metrics.update({f"eval/{k}": v for k, v in r.items()})
                 collector.reset()
