@@ -206,6 +206,28 @@ def _pair(
     ]
 
 
+def _row(
+    kind: str,
+    edge: float,
+    offset: tuple[float, float],
+    spacing: tuple[float, float],
+    *,
+    start: float,
+    stop: float | None = None,
+) -> dict:
+    """One roadside row for :meth:`_Placer.along`: ``offset`` is measured from the road edge
+    ``edge`` (half road width incl. sidewalk) [m]."""
+    row = {
+        "kind": kind,
+        "offset": (edge + offset[0], edge + offset[1]),
+        "spacing": spacing,
+        "start": start,
+    }
+    if stop is not None:
+        row["stop"] = stop
+    return row
+
+
 def _half_width(lanes: int, width: float, sidewalk: float) -> float:
     return lanes * width + sidewalk
 
@@ -358,18 +380,8 @@ def left_turn_town(variant: str) -> TownSpec:
         arms = {"S": (-90.0, 90.0), "N": (90.0, 110.0), "W": (180.0, 90.0), "E": (0.0, 90.0)}
         roadside = {
             "*": [
-                {
-                    "kind": "building",
-                    "offset": (lanes * width + sw + 2, lanes * width + sw + 4),
-                    "spacing": (14, 20),
-                    "start": 12,
-                },
-                {
-                    "kind": "pole",
-                    "offset": (lanes * width + sw - 0.4, lanes * width + sw - 0.3),
-                    "spacing": (20, 30),
-                    "start": 10,
-                },
+                _row("building", lanes * width + sw, (2, 4), (14, 20), start=12),
+                _row("pole", lanes * width + sw, (-0.4, -0.3), (20, 30), start=10),
             ]
         }
         return _junction_spec(
@@ -391,28 +403,10 @@ def left_turn_town(variant: str) -> TownSpec:
     arms = {"S": (-90.0, 90.0), "N": (78.0, 110.0), "W": (165.0, 120.0), "E": (-10.0, 90.0)}
     roadside = {
         "*": [
-            {
-                "kind": "tree",
-                "offset": (lanes * width + sw + 3, lanes * width + sw + 10),
-                "spacing": (8, 14),
-                "start": 15,
-            },
-            {
-                "kind": "fence",
-                "offset": (lanes * width + sw + 0.8, lanes * width + sw + 0.9),
-                "spacing": (0, 0),
-                "start": 14,
-                "stop": 45,
-            },
+            _row("tree", lanes * width + sw, (3, 10), (8, 14), start=15),
+            _row("fence", lanes * width + sw, (0.8, 0.9), (0, 0), start=14, stop=45),
         ],
-        "W": [
-            {
-                "kind": "building",
-                "offset": (lanes * width + sw + 2, lanes * width + sw + 5),
-                "spacing": (14, 22),
-                "start": 100,
-            }
-        ],
+        "W": [_row("building", lanes * width + sw, (2, 5), (14, 22), start=100)],
     }
     return _junction_spec(
         name="left_turn-test",
@@ -441,18 +435,8 @@ def dos_town(variant: str) -> TownSpec:
         arms = {"S": (-90.0, 160.0), "N": (90.0, 90.0), "W": (180.0, 80.0), "E": (0.0, 80.0)}
         roadside = {
             "*": [
-                {
-                    "kind": "building",
-                    "offset": (lanes * width + sw + 1.5, lanes * width + sw + 3),
-                    "spacing": (13, 18),
-                    "start": 12,
-                },
-                {
-                    "kind": "pole",
-                    "offset": (lanes * width + sw - 0.4, lanes * width + sw - 0.3),
-                    "spacing": (18, 25),
-                    "start": 8,
-                },
+                _row("building", lanes * width + sw, (1.5, 3), (13, 18), start=12),
+                _row("pole", lanes * width + sw, (-0.4, -0.3), (18, 25), start=8),
             ]
         }
         return _junction_spec(
@@ -474,25 +458,9 @@ def dos_town(variant: str) -> TownSpec:
     arms = {"S": (-90.0, 160.0), "N": (95.0, 90.0), "W": (172.0, 80.0), "E": (-8.0, 80.0)}
     roadside = {
         "*": [
-            {
-                "kind": "tree",
-                "offset": (lanes * width + sw + 2.5, lanes * width + sw + 8),
-                "spacing": (7, 12),
-                "start": 12,
-            },
-            {
-                "kind": "fence",
-                "offset": (lanes * width + sw + 0.6, lanes * width + sw + 0.7),
-                "spacing": (0, 0),
-                "start": 45,
-                "stop": 150,
-            },
-            {
-                "kind": "building",
-                "offset": (lanes * width + sw + 12, lanes * width + sw + 16),
-                "spacing": (18, 30),
-                "start": 20,
-            },
+            _row("tree", lanes * width + sw, (2.5, 8), (7, 12), start=12),
+            _row("fence", lanes * width + sw, (0.6, 0.7), (0, 0), start=45, stop=150),
+            _row("building", lanes * width + sw, (12, 16), (18, 30), start=20),
         ]
     }
     return _junction_spec(
