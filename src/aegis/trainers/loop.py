@@ -155,3 +155,43 @@ def final_summary(
         "train": stats.summary(),
         "attention_seconds": getattr(att, "seconds", 0.0),
     }
+
+
+def batch_metrics(
+    stats: EpisodeStats,
+    *,
+    updates: int,
+    timers: dict[str, float],
+    att: AttentionMapTransform | None,
+) -> dict[str, float]:
+    """``train/`` episode summary, counters and ``time/`` totals after a batch."""
+    m = {f"train/{k}": v for k, v in stats.summary().items()}
+    m.update(
+        {
+            "train/episodes": stats.episodes,
+            "train/updates": updates,
+            **{f"time/{k}": v for k, v in timers.items()},
+        }
+    )
+    if att is not None:
+        m["time/attention"] = getattr(att, "seconds", 0.0)
+    return m
+
+
+def timed_eval(env, actor, cfg: dict[str, Any], att, timers: dict[str, float]) -> dict[str, float]:
+    """A periodic train-town evaluation, timed into ``timers["eval"]``; ``eval/`` metrics."""
+    t0 = time.perf_counter()
+    r = evaluate(
+        env, actor, cfg["eval"]["episodes"], env.base_env.scenario.config["time_limit"] + 5, att
+    )
+    timers["eval"] += time.perf_counter() - t0
+    return {f"eval/{k}": v for k, v in r.items()}
+
+
+def show_progress(bar, n: int, stats: EpisodeStats, updates: int) -> None:
+    bar.update(n)
+    bar.set_postfix(
+        episodes=stats.episodes,
+        success=f"{stats.summary().get('success', 0.0):.2f}",
+        updates=updates,
+    )

@@ -33,9 +33,11 @@ from aegis.trainers.factories import make_env, make_ppo_loss, make_ppo_modules, 
 from aegis.trainers.loop import (
     EpisodeStats,
     add_attention,
-    evaluate,
+    batch_metrics,
     final_summary,
+    show_progress,
     switch_off_targets,
+    timed_eval,
 )
 
 log = logging.getLogger(__name__)
@@ -86,7 +88,6 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     )
     ev = cfg["eval"]
     next_eval = (frames // ev["every_frames"] + 1) * ev["every_frames"]
-    max_steps = env.base_env.scenario.config["time_limit"] + 5
     timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
 
     def checkpoint() -> None:
@@ -136,28 +137,14 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             metrics.update({f"losses/{k}": float(out[k].detach()) for k in _TERMS})
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
-            s = stats.summary()
-            metrics.update({f"train/{k}": v for k, v in s.items()})
-            metrics.update(
-                {
-                    "train/episodes": stats.episodes,
-                    "train/updates": updates,
-                    **{f"time/{k}": v for k, v in timers.items()},
-                }
-            )
+            metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
             if frames >= next_eval:
-                t0 = time.perf_counter()
-                r = evaluate(env, actor, ev["episodes"], max_steps, att)
-                timers["eval"] += time.perf_counter() - t0
-                metrics.update({f"eval/{k}": v for k, v in r.items()})
+                metrics.update(timed_eval(env, actor, cfg, att, timers))
                 collector.reset()
                 next_eval += ev["every_frames"]
             loggers.log(metrics, step=frames)
             checkpoint()  # one per batch: a PPO batch is minutes of work
-            bar.update(n)
-            bar.set_postfix(
-                episodes=stats.episodes, success=f"{s.get('success', 0.0):.2f}", updates=updates
-            )
+            show_progress(bar, n, stats, updates)
             t_last = time.perf_counter()
         summary.update(
             final_summary(

@@ -35,9 +35,11 @@ from aegis.trainers.factories import make_env, make_td3_loss, make_td3_modules, 
 from aegis.trainers.loop import (
     EpisodeStats,
     add_attention,
-    evaluate,
+    batch_metrics,
     final_summary,
+    show_progress,
     switch_off_targets,
+    timed_eval,
 )
 
 log = logging.getLogger(__name__)
@@ -140,7 +142,6 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     ev, ck_every = cfg["eval"], cfg["checkpoint"]["every_frames"]
     next_eval = (frames // ev["every_frames"] + 1) * ev["every_frames"]
     next_ckpt = (frames // ck_every + 1) * ck_every
-    max_steps = env.base_env.scenario.config["time_limit"] + 5
 
     def checkpoint() -> None:
         save_checkpoint(
@@ -189,35 +190,19 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 )
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
-            s = stats.summary()
-            metrics.update({f"train/{k}": v for k, v in s.items()})
+            metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
             metrics.update(
-                {
-                    "train/episodes": stats.episodes,
-                    "train/updates": updates,
-                    "train/sigma": float(explore[-1].sigma),
-                    "train/lr_actor": sch_a.get_last_lr()[0],
-                    **{f"time/{k}": v for k, v in timers.items()},
-                }
+                {"train/sigma": float(explore[-1].sigma), "train/lr_actor": sch_a.get_last_lr()[0]}
             )
-            if att is not None:
-                metrics["time/attention"] = getattr(att, "seconds", 0.0)
             if frames >= next_eval:
-                t0 = time.perf_counter()
-                r = evaluate(env, actor, ev["episodes"], max_steps, att)
-                timers["eval"] += time.perf_counter() - t0
-                metrics.update({f"eval/{k}": v for k, v in r.items()})
-                summary["eval"] = r
+                metrics.update(timed_eval(env, actor, cfg, att, timers))
                 collector.reset()
                 next_eval += ev["every_frames"]
             loggers.log(metrics, step=frames)
             if frames >= next_ckpt:
                 checkpoint()
                 next_ckpt += ck_every
-            bar.update(n)
-            bar.set_postfix(
-                episodes=stats.episodes, success=f"{s.get('success', 0.0):.2f}", updates=updates
-            )
+            show_progress(bar, n, stats, updates)
             t_last = time.perf_counter()
         checkpoint()
         summary.update(
