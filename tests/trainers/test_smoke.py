@@ -18,10 +18,12 @@ FAST = ["--network.hidden=32", "--logger.backend=none", "--eval.episodes=1", "--
 TD3_FAST = [*FAST, "--replay_buffer.batch_size=4"]
 
 
+ENV = {**os.environ, "RL_WARNINGS": "False", "WANDB_MODE": "disabled"}
+
+
 def _run(args, **kw):
-    env = {**os.environ, "RL_WARNINGS": "False", "WANDB_MODE": "disabled"}
     return subprocess.run(
-        [sys.executable, "-m", *args], capture_output=True, text=True, env=env, timeout=600, **kw
+        [sys.executable, "-m", *args], capture_output=True, text=True, env=ENV, timeout=600, **kw
     )
 
 
@@ -107,10 +109,9 @@ def test_killed_run_resumes(tmp_path):
         "--eval.every_frames=100000",
         *TD3_FAST,
     ]
-    env = {**os.environ, "RL_WARNINGS": "False", "WANDB_MODE": "disabled"}
     p = subprocess.Popen(
         [sys.executable, "-m", *args],
-        env=env,
+        env=ENV,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
