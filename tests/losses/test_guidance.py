@@ -159,7 +159,7 @@ def test_guided_td3_output_keys_and_gradient_window():
     # the guidance gradient reaches the attention's query/key parameters while the window is open
     td = _batch()
     params = loss.actor_network_params.flatten_keys(".")
-    qk = [params[k] for k in params.keys() if ".q." in f".{k}." or ".k." in f".{k}."]
+    qk = [params[k] for k in params.keys() if ".qkv." in f".{k}."]
     assert qk
     terms = loss.actor_terms(td)
     grads = torch.autograd.grad(terms["loss_attention"], qk, allow_unused=True)
@@ -187,9 +187,77 @@ def test_guided_actor_loss_equals_torchrl_td3_actor_loss():
 
     torch.manual_seed(0)
     spec = Bounded(-1.0, 1.0, (1,))
-    actor, critic, _ = make_td3_modules(CFG, spec)
-    loss = make_td3_loss(CFG, actor, critic, spec)
+    cfg = _twin_cfg(False)  # TorchRL's own layout: two critics under vmap
+    actor, critic, _ = make_td3_modules(cfg, spec)
+    loss = make_td3_loss(cfg, actor, critic, spec)
     td = _batch()
     ours = loss.actor_terms(td)["loss_actor"]
     theirs, _ = TD3Loss.actor_loss(loss, td)
     torch.testing.assert_close(ours, theirs)
+
+
+def _twin_cfg(shared: bool) -> dict:
+    return {**CFG, "network": {**CFG["network"], "shared_critic_encoder": shared}}
+
+
+def test_twin_head_critic_value_loss_by_hand():
+    """One encoder, two heads: target r + γ·min(Q1', Q2')(s', π'(s')+ε), loss Σ_heads MSE."""
+    torch.manual_seed(0)
+    cfg = _twin_cfg(True)
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(cfg, spec)
+    loss = make_td3_loss(cfg, actor, critic, spec)
+    assert loss.twin_heads and loss.num_qvalue_nets == 1
+    td = _batch()
+    td["next", "done"][0] = True
+    td["next", "terminated"][0] = True
+    torch.manual_seed(1)
+    lq, meta = loss.value_loss(td)
+    torch.manual_seed(1)
+    noise = (torch.randn_like(td["action"]) * 0.2).clamp(-0.5, 0.5)
+    # the loss owns (re-initialised) functional copies of the critic's parameters
+    with torch.no_grad():
+        with loss.target_actor_network_params.to_module(actor):
+            a_next = (actor.module(td["next", "pixels"])[0] + noise).clamp(-1, 1)
+        with loss.target_qvalue_network_params[0].to_module(critic):
+            q_next = critic.module(td["next", "pixels"], a_next).min(-1, keepdim=True)[0]
+        not_done = (~td["next", "terminated"]).float()
+        target = td["next", "reward"] + CFG["loss"]["gamma"] * not_done * q_next
+    with loss.qvalue_network_params[0].to_module(critic):
+        q = critic.module(td["pixels"], td["action"])
+    expected = ((q - target) ** 2).sum(-1).mean()
+    torch.testing.assert_close(lq, expected)
+    assert meta["pred_value"].shape == (2, 4)
+    # gradients reach the shared encoder and both heads
+    params = [p for p in loss.qvalue_network_params.values(True, True) if p.requires_grad]
+    grads = torch.autograd.grad(lq, params)
+    assert all(g.abs().sum() > 0 for g in grads)
+
+
+def test_twin_head_actor_loss_is_minus_q1():
+    torch.manual_seed(0)
+    cfg = _twin_cfg(True)
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(cfg, spec)
+    loss = make_td3_loss(cfg, actor, critic, spec)
+    td = _batch()
+    ours = loss.actor_terms(td)["loss_actor"]
+    with torch.no_grad():
+        with loss.actor_network_params.to_module(actor):
+            a = actor.module(td["pixels"])[0]
+        with loss.qvalue_network_params[0].to_module(critic):
+            q = critic.module(td["pixels"], a)
+    torch.testing.assert_close(ours, -q[:, 0].mean())
+    assert not torch.allclose(ours, -q[:, 1].mean())
+
+
+def test_twin_heads_reject_two_nets():
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(_twin_cfg(True), spec)
+    from aegis.losses import GuidedTD3Loss
+
+    with pytest.raises(ValueError, match="num_qvalue_nets=1"):
+        GuidedTD3Loss(
+            actor, critic, guidance=None, ttc=None, twin_heads=True, num_qvalue_nets=2,
+            action_spec=spec,
+        )

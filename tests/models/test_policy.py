@@ -27,7 +27,7 @@ def test_action_depends_on_attention_output():
     x = torch.randint(0, 28, (3, 3, 45, 80), dtype=torch.uint8)
     a0, _, m0 = p(x)
     with torch.no_grad():
-        p.encoder.q[0].weight.mul_(5.0)
+        p.encoder.qkv.weight[:12].mul_(5.0)  # the query projection
     a1, _, m1 = p(x)
     assert not torch.allclose(m0, m1)
     assert not torch.allclose(a0, a1)
@@ -36,3 +36,32 @@ def test_action_depends_on_attention_output():
 def test_critic_shape():
     q = QValueNet(hidden=32)
     assert q(torch.zeros(4, 3, 45, 80, dtype=torch.uint8), torch.zeros(4, 1)).shape == (4, 1)
+
+
+def test_fused_qkv_equals_three_linear_layernorm():
+    """Q, K, V from one (f → 3d) matmul + sliced LayerNorm = three Linear + LayerNorm."""
+    torch.manual_seed(0)
+    enc = AttentionPolicy(hidden=16).encoder
+    with torch.no_grad():
+        enc.norm_weight.uniform_(0.5, 1.5)
+        enc.norm_bias.uniform_(-0.2, 0.2)
+    tok = torch.randn(2, 112, 18)
+    fused = enc.qkv(tok).unflatten(-1, (3, 12))
+    fused = torch.nn.functional.layer_norm(fused, (12,)) * enc.norm_weight + enc.norm_bias
+    for i in range(3):
+        lin = torch.nn.Linear(18, 12)
+        ln = torch.nn.LayerNorm(12)
+        with torch.no_grad():
+            lin.weight.copy_(enc.qkv.weight[12 * i : 12 * (i + 1)])
+            lin.bias.copy_(enc.qkv.bias[12 * i : 12 * (i + 1)])
+            ln.weight.copy_(enc.norm_weight[i])
+            ln.bias.copy_(enc.norm_bias[i])
+        torch.testing.assert_close(fused[:, :, i], ln(lin(tok)))
+
+
+def test_twin_critic_shape_and_independent_heads():
+    from aegis.models import TwinQValueNet
+
+    q = TwinQValueNet(hidden=32)
+    out = q(torch.randint(0, 28, (4, 3, 45, 80), dtype=torch.uint8), torch.rand(4, 1))
+    assert out.shape == (4, 2) and not torch.allclose(out[:, 0], out[:, 1])

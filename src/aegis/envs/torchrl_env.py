@@ -3,7 +3,9 @@
 Keys of every step: ``pixels`` (uint8 class ids, (n_cameras, 45, 80)), ``ttc`` [s],
 ``ego_speed`` [m/s], ``distance`` [m], ``travelled`` [m], ``collision``, ``goal``, and the
 reward terms under ``("reward_terms", name)``; plus ``reward``, ``done``, ``terminated``,
-``truncated``. ``attention_pixels`` (72×128) is added with ``attention=True``.
+``truncated``. ``attention_pixels`` (72×128) is added with ``attention=True``, and
+``expert_action`` — the scenario's scripted driver on the current state (privileged; for
+replay warm-up and demonstrations) — with ``expert=True``.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ class AegisEnv(EnvBase):
         config: scenario config overrides.
         fixed_action: replace actions by this value (fixed-action evaluation).
         attention: also emit ``attention_pixels`` at 72×128.
+        expert: also emit ``expert_action``, the scripted driver's action in [−1, 1].
         device: torch device of the emitted tensors.
     """
 
@@ -46,6 +49,7 @@ class AegisEnv(EnvBase):
         config: dict[str, Any] | None = None,
         fixed_action: float | None = None,
         attention: bool = False,
+        expert: bool = False,
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
@@ -57,6 +61,7 @@ class AegisEnv(EnvBase):
             attention_size=ATTENTION_SIZE if attention else None,
         )
         self.attention = attention
+        self.expert = expert
         n = len(self.core.cameras)
         f32 = torch.float32
         obs = {
@@ -73,6 +78,8 @@ class AegisEnv(EnvBase):
             obs["attention_pixels"] = Bounded(
                 0, C.NUM_CLASSES - 1, (n, *ATTENTION_SIZE), dtype=torch.uint8
             )
+        if expert:
+            obs["expert_action"] = Bounded(-1.0, 1.0, (1,), dtype=f32)
         self.observation_spec = Composite(obs)
         self.action_spec = Bounded(-1.0, 1.0, (1,), dtype=f32)
         self.reward_spec = Unbounded((1,), dtype=f32)
@@ -110,6 +117,9 @@ class AegisEnv(EnvBase):
         out["collision"], out["goal"] = flags[0], flags[1]
         if self.attention:
             out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(self.device)
+        if self.expert:
+            a = self.core.expert_action()
+            out["expert_action"] = torch.tensor([a], dtype=torch.float32, device=self.device)
         return out
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:

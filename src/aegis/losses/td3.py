@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl.envs.utils import step_mdp
 from torchrl.objectives import TD3Loss
+from torchrl.objectives.utils import distance_loss
 
 from aegis.losses.guidance import AttentionGuidanceLoss, TTCLoss
 
@@ -17,12 +19,20 @@ class GuidedTD3Loss(TD3Loss):
     prediction come from the *same* functional actor call as the action (so the guidance
     gradients reach exactly the parameters the policy loss trains).
 
+    *Twin heads.* TorchRL's TD3 keeps two independent critics (``num_qvalue_nets=2``, run
+    under ``vmap``). With ``twin_heads=True`` the critic is one network whose
+    ``state_action_value`` has two columns (``TwinQValueNet``: one shared encoder, two Q
+    heads — the authors' critic), so each critic pass runs the encoder once. The TD3 math is
+    unchanged: target ``r + γ(1−d)·min(Q1', Q2')(s', clip(π'(s') + ε))``, critic loss the
+    sum of both heads' squared errors, actor loss ``−Q1(s, π(s))``.
+
     Args:
         actor_network: deterministic actor writing ``action``, ``ttc_pred`` and
             ``machine_attention``.
-        qvalue_network: Q network.
+        qvalue_network: Q network (two output columns with ``twin_heads``).
         guidance: the attention term (``None`` = Vanilla).
         ttc: the TTC term (``None`` = off).
+        twin_heads: the critic carries both twins as output columns.
         **kwargs: :class:`TD3Loss` keyword arguments.
     """
 
@@ -33,11 +43,57 @@ class GuidedTD3Loss(TD3Loss):
         *,
         guidance: AttentionGuidanceLoss | None,
         ttc: TTCLoss | None,
+        twin_heads: bool = False,
         **kwargs,
     ) -> None:
+        if twin_heads:
+            if kwargs.setdefault("num_qvalue_nets", 1) != 1:
+                raise ValueError(
+                    f"twin_heads needs num_qvalue_nets=1, got {kwargs['num_qvalue_nets']!r}"
+                )
         super().__init__(actor_network, qvalue_network, **kwargs)
+        self.twin_heads = twin_heads
         self.guidance = guidance
         self.ttc = ttc
+
+    def _q(self, td: TensorDictBase, params: TensorDictBase) -> torch.Tensor:
+        """Critic values ``(..., n_twins)`` of ``td`` under ``params`` (first net's copy)."""
+        td = td.select(*self.qvalue_network.in_keys, strict=False)
+        with params[0].to_module(self.qvalue_network, preserve_module_state=False):
+            return self.qvalue_network(td).get(self.tensor_keys.state_action_value)
+
+    def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        if not self.twin_heads:
+            return super().value_loss(tensordict)
+        weights = self._maybe_get_priority_weight(tensordict)
+        tensordict = tensordict.clone(False)
+        act = tensordict.get(self.tensor_keys.action)
+        noise = (torch.randn_like(act) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )
+        with torch.no_grad():
+            nxt = step_mdp(tensordict).select(*self.actor_network.in_keys, strict=False)
+            with self.target_actor_network_params.to_module(
+                self.actor_network, preserve_module_state=False
+            ):
+                nxt = self.actor_network(nxt)
+            nxt.set(
+                self.tensor_keys.action,
+                (nxt.get(self.tensor_keys.action) + noise).clamp(self.min_action, self.max_action),
+            )
+            next_q = self._q(nxt, self.target_qvalue_network_params).min(-1, keepdim=True)[0]
+        tensordict.set(("next", self.tensor_keys.state_action_value), next_q)
+        q = self._q(tensordict, self.qvalue_network_params)  # (B, 2)
+        target = self.value_estimator.value_estimate(tensordict)  # (B, 1)
+        per_sample = distance_loss(q, target.expand_as(q), loss_function=self.loss_function)
+        loss_qval = self._reduce_loss(per_sample.sum(-1), tensordict=tensordict, weights=weights)
+        meta = {
+            "td_error": (q - target).pow(2).detach().movedim(-1, 0),
+            "next_state_value": next_q.squeeze(-1).detach(),
+            "pred_value": q.detach().movedim(-1, 0),
+            "target_value": target.squeeze(-1).detach(),
+        }
+        return loss_qval, meta
 
     @property
     def aux_active(self) -> bool:
@@ -56,19 +112,13 @@ class GuidedTD3Loss(TD3Loss):
         td = tensordict.select(*keys, *extra, strict=False)
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td = self.actor_network(td)
-        q_in = td.select(*self.qvalue_network.in_keys, strict=False).expand(
-            self.num_qvalue_nets, *td.batch_size
-        )
-        q = (
-            self._vmap_qvalue_network00(q_in, self._cached_detach_qvalue_network_params)
-            .get(self.tensor_keys.state_action_value)
-            .squeeze(-1)
-        )
+        # TD3's actor maximises Q1 only: run just the first critic (or head) on π(s)
+        q1 = self._q(td, self._cached_detach_qvalue_network_params)[..., 0]
         loss_actor = self._reduce_loss(
-            -q[0], tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict)
+            -q1, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict)
         )
         zero = torch.zeros((), device=loss_actor.device)
-        out = {"loss_actor": loss_actor, "state_action_value_actor": q.detach().mean()}
+        out = {"loss_actor": loss_actor, "state_action_value_actor": q1.detach().mean()}
         if self.guidance is not None:
             out.update(self.guidance(td).to_dict())
         else:

@@ -7,6 +7,7 @@ from aegis.models.policy import (
     AttentionPolicy,
     PPOActorNet,
     QValueNet,
+    TwinQValueNet,
     ValueNet,
     grid_shape,
 )
@@ -16,6 +17,7 @@ __all__ = [
     "AttentionPolicy",
     "PPOActorNet",
     "QValueNet",
+    "TwinQValueNet",
     "ValueNet",
     "grid_shape",
 ]

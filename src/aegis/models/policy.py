@@ -54,6 +54,8 @@ class AttentionEncoder(nn.Module):
         height, width: per-camera image size [px].
         channels: conv widths.
         d: token latent size of Q, K, V.
+        channels_last: run the convolutions on channels-last tensors (~20% faster on this
+            CPU; not allowed under ``vmap``).
     """
 
     def __init__(
@@ -65,6 +67,7 @@ class AttentionEncoder(nn.Module):
         width: int = 80,
         channels: tuple[int, int] = (6, 16),
         d: int = 12,
+        channels_last: bool = True,
     ) -> None:
         super().__init__()
         if frames < 1 or n_cameras < 1:
@@ -83,19 +86,25 @@ class AttentionEncoder(nn.Module):
         ys, xs = torch.meshgrid(torch.linspace(-1, 1, gh), torch.linspace(-1, 1, gw), indexing="ij")
         self.register_buffer("coords", torch.stack([ys, xs], -1).reshape(1, gh * gw, 2))
         f = channels[1] + 2
-        self.q = nn.Sequential(nn.Linear(f, d), nn.LayerNorm(d))
-        self.k = nn.Sequential(nn.Linear(f, d), nn.LayerNorm(d))
-        self.v = nn.Sequential(nn.Linear(f, d), nn.LayerNorm(d))
+        # Q, K, V: three Linear(f, d) + LayerNorm(d), computed as one (f → 3d) matmul and one
+        # normalisation over each d-slice with per-slice affine parameters (same math)
+        self.qkv = nn.Linear(f, 3 * d)
+        self.norm_weight = nn.Parameter(torch.ones(3, d))
+        self.norm_bias = nn.Parameter(torch.zeros(3, d))
         self.out_features = gh * gw * d
+        self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
+        self.conv.to(memory_format=self.memory_format)
 
     def forward(self, pixels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Size]:
         """Returns the flattened attention output ``E`` (B, n·d), the machine-attention map
         (B, gh, gw) and the leading batch shape of the input."""
         x, lead = _side_by_side(pixels, self.frames, self.n_cameras)
-        feat = self.conv(x)  # (B, C, gh, gw)
+        feat = self.conv(x.contiguous(memory_format=self.memory_format))  # (B, C, gh, gw)
         tokens = feat.flatten(2).transpose(1, 2)  # (B, n, C)
         tokens = torch.cat([tokens, self.coords.expand(tokens.shape[0], -1, -1)], dim=-1)
-        q, k, v = self.q(tokens), self.k(tokens), self.v(tokens)
+        qkv = self.qkv(tokens).unflatten(-1, (3, self.d))  # (B, n, 3, d)
+        qkv = nn.functional.layer_norm(qkv, (self.d,)) * self.norm_weight + self.norm_bias
+        q, k, v = qkv.unbind(-2)
         m = torch.softmax(q @ k.transpose(1, 2) / math.sqrt(self.d), dim=-1)  # (B, n, n)
         e = m @ v  # (B, n, d)
         att = m.mean(dim=1).reshape(-1, *self.grid)  # average over queries
@@ -155,17 +164,39 @@ class PPOActorNet(nn.Module):
 
 
 class QValueNet(nn.Module):
-    """Critic ``Q(pixels, action)`` with the same encoder style (one per TD3 twin)."""
+    """Critic ``Q(pixels, action)`` with the same encoder style (one per TD3 twin; TorchRL
+    runs the twins under ``vmap``, so the encoder keeps the default memory format)."""
 
     def __init__(self, *, hidden: int = 256, **encoder) -> None:
         super().__init__()
-        self.encoder = AttentionEncoder(**encoder)
+        self.encoder = AttentionEncoder(**{**encoder, "channels_last": False})
         self.head = _mlp(self.encoder.out_features + 1, hidden, 1)
 
     def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         e, _, lead = self.encoder(pixels)
         q = self.head(torch.cat([e, action.reshape(-1, 1)], dim=-1))
         return q.reshape(*lead, 1)
+
+
+class TwinQValueNet(nn.Module):
+    """Twin critic ``(Q1, Q2)(pixels, action)`` sharing one encoder (the authors' critic).
+
+    Returns ``(..., 2)``: one column per head. Half the encoder work of two
+    :class:`QValueNet` (the critic's 6×6 convolutions dominate a TD3 update); use it with
+    ``GuidedTD3Loss(twin_heads=True)``.
+    """
+
+    def __init__(self, *, hidden: int = 256, **encoder) -> None:
+        super().__init__()
+        self.encoder = AttentionEncoder(**encoder)
+        n = self.encoder.out_features + 1
+        self.heads = nn.ModuleList([_mlp(n, hidden, 1), _mlp(n, hidden, 1)])
+
+    def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        e, _, lead = self.encoder(pixels)
+        x = torch.cat([e, action.reshape(-1, 1)], dim=-1)
+        q = torch.cat([h(x) for h in self.heads], dim=-1)
+        return q.reshape(*lead, 2)
 
 
 class ValueNet(nn.Module):

@@ -37,8 +37,18 @@ _COMMON: dict[str, Any] = {
 
 TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     "algo": "td3",
-    "collector": {"frames_per_batch": 50, "init_random_frames": 1_000},
+    # warm-up: the first init_random_frames come from the scripted driver + N(0, warmup_noise²)
+    # ("expert") or uniform random actions ("random", TorchRL's default); see
+    # aegis.models.exploration
+    "collector": {
+        "frames_per_batch": 50,
+        "init_random_frames": 3_000,
+        "warmup": "expert",
+        "warmup_noise": 0.5,
+    },
     "replay_buffer": {"size": 38_400, "batch_size": 16},
+    # TD3 critic: one encoder shared by the two Q heads (the authors'), else two critics
+    "network": {**_COMMON["network"], "shared_critic_encoder": True},
     "optim": {
         "lr_actor": 5e-4,
         "lr_critic": 2e-4,

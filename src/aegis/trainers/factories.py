@@ -11,7 +11,8 @@ from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhNorm
 
 from aegis.envs.torchrl_env import AegisEnv
 from aegis.losses import AttentionGuidanceLoss, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
-from aegis.models import AttentionPolicy, PPOActorNet, QValueNet, ValueNet
+from aegis.models import AttentionPolicy, PPOActorNet, QValueNet, TwinQValueNet, ValueNet
+from aegis.models.exploration import ExpertWarmup
 from aegis.models.policy import grid_shape
 
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
@@ -34,6 +35,7 @@ def make_env(
         config=e.get("scenario_config") or None,
         fixed_action=fixed_action,
         attention=cfg["method"] == "aegis",  # 72×128 frames for the human-attention network
+        expert=expert_warmup(cfg),
     )
     return TransformedEnv(
         base,
@@ -41,6 +43,14 @@ def make_env(
             CatFrames(N=e["frames"], dim=-3, in_keys=["pixels"], out_keys=["pixels"]),
         ),
     )
+
+
+def expert_warmup(cfg: dict[str, Any]) -> bool:
+    """Whether the replay warm-up drives with the scripted driver (else uniform random)."""
+    mode = cfg.get("collector", {}).get("warmup", "random")
+    if mode not in ("expert", "random"):
+        raise ValueError(f"collector.warmup must be 'expert' or 'random', got {mode!r}")
+    return mode == "expert" and cfg["collector"]["init_random_frames"] > 0
 
 
 def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -54,13 +64,17 @@ def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule, ...]:
-    """Actor, critic and the exploration policy (Gaussian noise annealed 0.5 → 0.05)."""
+    """Actor, critic and the exploration policy: Gaussian noise annealed 0.5 → 0.05, then
+    (``collector.warmup: expert``) the scripted-driver warm-up for the first
+    ``init_random_frames``. Every module of ``explore`` after the actor has ``step(frames)``."""
     enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
     actor = TensorDictModule(
         AttentionPolicy(hidden=hidden, **enc), in_keys=["pixels"], out_keys=ACTOR_OUT
     )
+    # the authors' critic: one encoder, two Q heads (else two independent critics under vmap)
+    shared = cfg["network"].get("shared_critic_encoder", False)
     critic = TensorDictModule(
-        QValueNet(hidden=hidden, **enc),
+        (TwinQValueNet if shared else QValueNet)(hidden=hidden, **enc),
         in_keys=["pixels", "action"],
         out_keys=["state_action_value"],
     )
@@ -74,6 +88,9 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
             annealing_num_steps=x["annealing_frames"],
         ),
     )
+    if expert_warmup(cfg):
+        c = cfg["collector"]
+        explore.append(ExpertWarmup(frames=c["init_random_frames"], sigma=c["warmup_noise"]))
     return actor, critic, explore
 
 
@@ -92,13 +109,15 @@ def make_aux_losses(cfg: dict[str, Any]) -> tuple[AttentionGuidanceLoss | None, 
 
 def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3Loss:
     guidance, ttc = make_aux_losses(cfg)
+    shared = cfg["network"].get("shared_critic_encoder", False)
     loss = GuidedTD3Loss(
         actor,
         critic,
         guidance=guidance,
         ttc=ttc,
         action_spec=action_spec,
-        num_qvalue_nets=2,
+        twin_heads=shared,
+        num_qvalue_nets=1 if shared else 2,
         loss_function="l2",
         policy_noise=cfg["loss"]["policy_noise"],
         noise_clip=cfg["loss"]["noise_clip"],

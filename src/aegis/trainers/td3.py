@@ -31,7 +31,13 @@ from aegis.trainers.common import (
     seed_everything,
     set_rng_state,
 )
-from aegis.trainers.factories import make_env, make_td3_loss, make_td3_modules, set_torch_threads
+from aegis.trainers.factories import (
+    expert_warmup,
+    make_env,
+    make_td3_loss,
+    make_td3_modules,
+    set_torch_threads,
+)
 from aegis.trainers.loop import (
     EpisodeStats,
     add_attention,
@@ -136,7 +142,10 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         explore,
         frames_per_batch=fpb,
         total_frames=remaining,
-        init_random_frames=max(cfg["collector"]["init_random_frames"] - frames, 0),
+        # the scripted-driver warm-up is a policy module (ExpertWarmup), not random steps
+        init_random_frames=0
+        if expert_warmup(cfg)
+        else max(cfg["collector"]["init_random_frames"] - frames, 0),
         auto_register_policy_transforms=True,
     )
     ev, ck_every = cfg["eval"], cfg["checkpoint"]["every_frames"]
@@ -170,7 +179,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             n = batch.numel()
             frames += n
             rb.extend(batch.reshape(-1))
-            explore[-1].step(n)
+            for m in explore.module[1:]:
+                m.step(n)
             for _ in range(stats.update(batch)):
                 sch_a.step()
                 sch_c.step()
@@ -192,7 +202,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
             metrics.update(
-                {"train/sigma": float(explore[-1].sigma), "train/lr_actor": sch_a.get_last_lr()[0]}
+                {"train/sigma": float(explore[1].sigma), "train/lr_actor": sch_a.get_last_lr()[0]}
             )
             if frames >= next_eval:
                 metrics.update(timed_eval(env, actor, cfg, att, timers))

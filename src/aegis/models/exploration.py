@@ -1,0 +1,68 @@
+"""Replay warm-up from the scripted driver (demonstration-seeded exploration).
+
+TD3's usual warm-up fills the replay buffer with uniformly random actions. In the driving
+scenarios a uniform action in [−1, 1] is, on average, a brake (throttle ≤ 3 m/s², brake
+≤ 8 m/s²): the random ego never leaves the start and the buffer holds no goal at all, so
+the critic learns that standing still is the best the world offers. :class:`ExpertWarmup`
+replaces the action by the scenario's scripted driver (``expert_action``, emitted by
+``AegisEnv(expert=True)``) plus Gaussian noise for the first ``frames`` environment frames,
+then passes the policy's own (noisy) action through untouched — the DDPGfD / "TD3 from
+demonstrations" recipe. Its frame counter is module state, so ``--resume`` continues it.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+
+class ExpertWarmup(TensorDictModuleBase):
+    """Overwrite ``action`` with ``clip(expert_action + N(0, σ²), −1, 1)`` while warming up.
+
+    Args:
+        frames: number of warm-up frames (counted by :meth:`step`).
+        sigma: noise std of the warm-up actions [action units].
+        expert_key: key of the scripted driver's action.
+        action_key: key of the action to overwrite.
+    """
+
+    def __init__(
+        self,
+        *,
+        frames: int,
+        sigma: float = 0.5,
+        expert_key: str = "expert_action",
+        action_key: str = "action",
+    ) -> None:
+        super().__init__()
+        if frames < 0:
+            raise ValueError(f"frames must be >= 0, got {frames!r}")
+        if sigma < 0:
+            raise ValueError(f"sigma must be >= 0, got {sigma!r}")
+        self.in_keys = [expert_key, action_key]
+        self.out_keys = [action_key]
+        self.expert_key, self.action_key = expert_key, action_key
+        self.frames, self.sigma = int(frames), float(sigma)
+        self.register_buffer("seen", torch.zeros((), dtype=torch.long))
+
+    @property
+    def active(self) -> bool:
+        return int(self.seen) < self.frames
+
+    def step(self, frames: int = 1) -> None:
+        """Count ``frames`` collected frames."""
+        self.seen += int(frames)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if not self.active:
+            return tensordict
+        expert = tensordict.get(self.expert_key, None)
+        if expert is None:
+            raise KeyError(
+                f"ExpertWarmup needs {self.expert_key!r} in the tensordict: build the env "
+                f"with AegisEnv(..., expert=True); keys: {sorted(tensordict.keys())}"
+            )
+        noisy = expert + self.sigma * torch.randn_like(expert)
+        tensordict.set(self.action_key, noisy.clamp(-1.0, 1.0))
+        return tensordict
