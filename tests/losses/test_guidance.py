@@ -258,6 +258,11 @@ def test_twin_heads_reject_two_nets():
 
     with pytest.raises(ValueError, match="num_qvalue_nets=1"):
         GuidedTD3Loss(
-            actor, critic, guidance=None, ttc=None, twin_heads=True, num_qvalue_nets=2,
+            actor,
+            critic,
+            guidance=None,
+            ttc=None,
+            twin_heads=True,
+            num_qvalue_nets=2,
             action_spec=spec,
         )

@@ -68,9 +68,7 @@ class GuidedTD3Loss(TD3Loss):
         weights = self._maybe_get_priority_weight(tensordict)
         tensordict = tensordict.clone(False)
         act = tensordict.get(self.tensor_keys.action)
-        noise = (torch.randn_like(act) * self.policy_noise).clamp(
-            -self.noise_clip, self.noise_clip
-        )
+        noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
         with torch.no_grad():
             nxt = step_mdp(tensordict).select(*self.actor_network.in_keys, strict=False)
             with self.target_actor_network_params.to_module(
