@@ -27,3 +27,22 @@ def test_specs_keys_and_determinism():
         assert (r1["next", "ttc"] >= 0).all() and (r1["next", "ttc"] <= 5).all()
     finally:
         env.close()
+
+
+def test_expert_action_key_drives_the_left_turn():
+    """``expert=True`` adds the scripted driver's action; following it reaches the goal."""
+    env = AegisEnv("left_turn", expert=True)
+    try:
+        check_env_specs(env)
+        env.set_seed(3)
+
+        def follow(td):
+            td["action"] = td["expert_action"].clone()
+            return td
+
+        r = env.rollout(300, follow)
+        a = r["expert_action"]
+        assert ((a >= -1) & (a <= 1)).all() and a.unique().numel() > 2
+        assert bool(r["next", "goal"][-1]) and not bool(r["next", "collision"].any())
+    finally:
+        env.close()

@@ -31,7 +31,8 @@ def _ckpt(run: Path) -> dict:
     return torch.load(run / "checkpoint.pt", weights_only=True)
 
 
-def test_td3_entry_point(tmp_path):
+@pytest.mark.parametrize("method", ["random", "bc"])
+def test_td3_entry_point(tmp_path, method):
     run = tmp_path / "td3"
     r = _run(
         [
@@ -39,7 +40,8 @@ def test_td3_entry_point(tmp_path):
             "--scenario",
             "left_turn",
             "--method",
-            "random",
+            method,
+            "--bc.updates=5",
             "--total-frames",
             "200",
             "--run-dir",
@@ -53,9 +55,13 @@ def test_td3_entry_point(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
     assert ck["frames"] == 200 and ck["updates"] > 0
-    assert int(ck["loss"]["guidance.updates"]) == ck["updates"]
+    if method == "random":
+        assert int(ck["loss"]["guidance.updates"]) == ck["updates"]
+    else:  # the actor was fitted to the scripted driver before TD3 started
+        assert ck["bc_done"]
+        assert (run / "metrics" / "scalars" / "losses" / "bc_mse.csv").exists()
     cfg = yaml.safe_load((run / "config.yaml").read_text())
-    assert cfg["method"] == "random" and cfg["env"]["scenario"] == "left_turn"
+    assert cfg["method"] == method and cfg["env"]["scenario"] == "left_turn"
     assert (run / "git.txt").read_text().strip()
     assert list(run.glob("replay-*"))
     assert (run / "summary.yaml").exists()

@@ -57,6 +57,9 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "tau": 0.001,
     },
     "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 50_000},
+    # --method bc: the actor is first fitted (MSE) to the scripted driver's actions on the
+    # warm-up frames, then fine-tuned by TD3 (paper's BC baseline)
+    "bc": {"updates": 2_000, "lr": 1e-3},
     "loss": {
         "alpha": 0.05,
         "beta": 0.1,

@@ -89,8 +89,32 @@ def _update(
     return updates
 
 
+def bc_pretrain(loss, rb, *, updates: int, lr: float, key: str = "expert_action") -> float:
+    """Behaviour cloning: fit the actor's action to ``key`` (MSE) on replay samples; returns
+    the last batch's MSE. The paper's BC baseline starts RL from such a pretrained policy."""
+    params = _params(loss.actor_network_params)
+    opt = torch.optim.Adam(params, lr=lr)
+    mse = torch.zeros(())
+    for _ in range(updates):
+        sample = rb.sample()
+        with loss.actor_network_params.to_module(loss.actor_network):
+            out = loss.actor_network(sample.select(*loss.actor_network.in_keys))
+        mse = torch.nn.functional.mse_loss(out["action"], sample[key])
+        opt.zero_grad(set_to_none=True)
+        mse.backward()
+        opt.step()
+    with torch.no_grad():
+        loss.target_actor_network_params.update_(loss.actor_network_params)
+    return float(mse.detach())
+
+
 def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     """Run (or continue) one TD3 training run; returns a summary of the final evaluation."""
+    if cfg["method"] == "bc" and not expert_warmup(cfg):
+        raise ValueError(
+            "--method bc learns from the scripted driver's warm-up frames: it needs "
+            f"collector.warmup=expert and init_random_frames > 0, got {cfg['collector']!r}"
+        )
     set_torch_threads(cfg["threads"])
     seed_everything(cfg["seed"])
     run = make_run_dir(cfg)
@@ -111,6 +135,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     )
     stats = EpisodeStats()
     frames = updates = 0
+    bc_done = cfg["method"] != "bc"
     timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
     if resume:
         ck = load_checkpoint(run)
@@ -126,6 +151,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         if "replay_dir" in ck:
             rb.loads(run / ck["replay_dir"])
         frames, updates, stats.episodes = ck["frames"], ck["updates"], ck["episodes"]
+        bc_done = ck.get("bc_done", bc_done)
         set_rng_state(ck["rng"])
         env.base_env._rng.bit_generator.state = ck["env_rng"]
         log.info("resumed %s at %d frames, %d updates", run, frames, updates)
@@ -165,6 +191,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 "frames": frames,
                 "updates": updates,
                 "episodes": stats.episodes,
+                "bc_done": bc_done,
                 "rng": rng_state(),
                 "env_rng": env.base_env._rng.bit_generator.state,
             },
@@ -187,6 +214,17 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             metrics: dict[str, float] = {}
             t0 = time.perf_counter()
             if frames >= cfg["collector"]["init_random_frames"] and len(rb) >= rb._batch_size:
+                if not bc_done:
+                    b = cfg["bc"]
+                    metrics["losses/bc_mse"] = bc_pretrain(
+                        loss, rb, updates=b["updates"], lr=b["lr"]
+                    )
+                    bc_done = True
+                    log.info(
+                        "behaviour cloning: %d updates, mse %.4f",
+                        b["updates"],
+                        metrics["losses/bc_mse"],
+                    )
                 updates = _update(
                     loss,
                     rb,
