@@ -42,6 +42,7 @@ def test_td3_entry_point(tmp_path, method):
             "--method",
             method,
             "--bc.updates=5",
+            "--bc.critic_updates=5",
             "--total-frames",
             "200",
             "--run-dir",

@@ -58,8 +58,9 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     },
     "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 50_000},
     # --method bc: the actor is first fitted (MSE) to the scripted driver's actions on the
-    # warm-up frames, then fine-tuned by TD3 (paper's BC baseline)
-    "bc": {"updates": 2_000, "lr": 1e-3},
+    # warm-up frames, the critic then fitted to it (critic_updates, counted as updates), and
+    # TD3 fine-tunes both (paper's BC baseline)
+    "bc": {"updates": 3_000, "lr": 1e-3, "batch_size": 64, "critic_updates": 2_000},
     "loss": {
         "alpha": 0.05,
         "beta": 0.1,

@@ -66,15 +66,17 @@ def _update(
     policy_delay: int,
     updates: int,
     metrics: dict[str, float],
+    train_actor: bool = True,
 ) -> int:
-    """``n_updates`` TD3 gradient updates on uniform samples; returns the update counter."""
+    """``n_updates`` TD3 gradient updates on uniform samples; returns the update counter.
+    ``train_actor=False`` updates the critic (and the targets) only."""
     for _ in range(n_updates):
         sample = rb.sample()
         lq, _ = loss.value_loss(sample)
         opt_c.zero_grad(set_to_none=True)
         lq.backward()
         opt_c.step()
-        if updates % policy_delay == 0:
+        if train_actor and updates % policy_delay == 0:
             terms = loss.actor_terms(sample)
             la = terms["loss_actor"] + terms["loss_attention"] + terms["loss_ttc"]
             opt_a.zero_grad(set_to_none=True)
@@ -89,14 +91,16 @@ def _update(
     return updates
 
 
-def bc_pretrain(loss, rb, *, updates: int, lr: float, key: str = "expert_action") -> float:
+def bc_pretrain(
+    loss, rb, *, updates: int, lr: float, batch_size: int, key: str = "expert_action"
+) -> float:
     """Behaviour cloning: fit the actor's action to ``key`` (MSE) on replay samples; returns
     the last batch's MSE. The paper's BC baseline starts RL from such a pretrained policy."""
     params = _params(loss.actor_network_params)
     opt = torch.optim.Adam(params, lr=lr)
     mse = torch.zeros(())
     for _ in range(updates):
-        sample = rb.sample()
+        sample = rb.sample(batch_size=batch_size)
         with loss.actor_network_params.to_module(loss.actor_network):
             out = loss.actor_network(sample.select(*loss.actor_network.in_keys))
         mse = torch.nn.functional.mse_loss(out["action"], sample[key])
@@ -217,13 +221,27 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 if not bc_done:
                     b = cfg["bc"]
                     metrics["losses/bc_mse"] = bc_pretrain(
-                        loss, rb, updates=b["updates"], lr=b["lr"]
+                        loss, rb, updates=b["updates"], lr=b["lr"], batch_size=b["batch_size"]
+                    )
+                    # fit the critic to the cloned policy before its gradients move the actor
+                    updates = _update(
+                        loss,
+                        rb,
+                        opt_a,
+                        opt_c,
+                        updater,
+                        n_updates=b["critic_updates"],
+                        policy_delay=1,
+                        updates=updates,
+                        metrics=metrics,
+                        train_actor=False,
                     )
                     bc_done = True
                     log.info(
-                        "behaviour cloning: %d updates, mse %.4f",
+                        "behaviour cloning: %d updates, mse %.4f; %d critic-only updates",
                         b["updates"],
                         metrics["losses/bc_mse"],
+                        b["critic_updates"],
                     )
                 updates = _update(
                     loss,
