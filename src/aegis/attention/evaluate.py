@@ -25,8 +25,16 @@ KEYS = ("kl", "nss", "sim", "cc", "ig", "auc_judd")
 
 
 def evaluate(
-    data_dir: Path, weights: Path | None = None, *, max_frames: int = 2000, seed: int = 0
+    data_dir: Path,
+    weights: Path | None = None,
+    *,
+    max_frames: int = 2000,
+    seed: int = 0,
+    reference: Path | None = None,
 ) -> dict:
+    """Metrics of the learned network (and of a ``reference`` network, e.g. a distillation
+    teacher, with the relative change ``(learned − reference) / |reference|``) against the
+    centred Gaussian on the held-out split."""
     data = load_dataset(data_dir)
     te = split_index(data, "test")
     if te.numel() == 0:
@@ -35,14 +43,19 @@ def evaluate(
         )
     te = te[torch.randperm(te.numel(), generator=torch.Generator().manual_seed(seed))[:max_frames]]
     model = load_human_attention(weights)
+    ref = load_human_attention(reference) if reference is not None else None
     base = centred_gaussian()
-    sums = {"learned": dict.fromkeys(KEYS, 0.0), "centred_gaussian": dict.fromkeys(KEYS, 0.0)}
+    names = ["learned", "centred_gaussian"] + (["reference"] if ref is not None else [])
+    sums = {name: dict.fromkeys(KEYS, 0.0) for name in names}
     n = 0
     with torch.no_grad():
         for i in range(0, te.numel(), 64):
             x, y, fix = batch(data, te[i : i + 64])
             pred = model(x)
-            for name, p in (("learned", pred), ("centred_gaussian", base.expand_as(pred))):
+            preds = [("learned", pred), ("centred_gaussian", base.expand_as(pred))]
+            if ref is not None:
+                preds.append(("reference", ref(x)))
+            for name, p in preds:
                 s = sums[name]
                 s["kl"] += float(M.kl(p, y).sum())
                 s["nss"] += float(M.nss(p, fix).sum())
@@ -52,6 +65,12 @@ def evaluate(
                 s["auc_judd"] += float(M.auc_judd(p, fix).nansum())
             n += x.shape[0]
     out = {k: {m: v / n for m, v in s.items()} for k, s in sums.items()}
+    if ref is not None:
+        out["reference_weights"] = str(reference)
+        out["relative_to_reference"] = {
+            m: (out["learned"][m] - out["reference"][m]) / max(abs(out["reference"][m]), 1e-12)
+            for m in KEYS
+        }
     out["frames"] = n
     out["split"] = "participants 16-19, test towns"
     out["synthetic_gaze"] = not (Path(data_dir) / "real_gaze.pt").exists()
@@ -70,12 +89,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--weights", type=Path, default=None)
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--max-frames", type=int, default=2000)
+    p.add_argument("--reference", type=Path, default=None, help="e.g. the distillation teacher")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    res = evaluate(args.data, args.weights, max_frames=args.max_frames)
+    res = evaluate(args.data, args.weights, max_frames=args.max_frames, reference=args.reference)
     rows = [f"{'':18s}" + "".join(f"{k:>9s}" for k in KEYS)]
-    for name in ("learned", "centred_gaussian"):
+    for name in [k for k in ("learned", "reference", "centred_gaussian") if k in res]:
         rows.append(f"{name:18s}" + "".join(f"{res[name][k]:9.3f}" for k in KEYS))
+    if "relative_to_reference" in res:
+        rel = res["relative_to_reference"]
+        rows.append(f"{'rel. to reference':18s}" + "".join(f"{rel[k]:+9.1%}" for k in KEYS))
     log.info("\n".join(rows))
     if args.json:
         args.json.write_text(json.dumps(res, indent=1))

@@ -4,6 +4,10 @@ BCE against the 10-frame gaze maps; splits by participant *and* town — train: 
 0–13 in the train towns; validation (early stopping): participants 14–15, train towns;
 test (``aegis.attention.evaluate``): participants 16–19 in the unseen test towns. The best
 validation checkpoint is written atomically with its metadata (and a model card).
+
+*Distillation* (``--teacher FILE --distill λ``): a narrower student learns from
+``(1 − λ)·BCE(student, gaze map) + λ·BCE(student, teacher map)`` — the frozen teacher (e.g.
+the paper's width-24 network trained by this command) supplies dense soft targets.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import torch.nn.functional as F
 
 from aegis.attention.dataset import load_dataset
 from aegis.attention.gaze_maps import gaze_maps, window_points
-from aegis.attention.model_io import WEIGHTS, save_model
+from aegis.attention.model_io import WEIGHTS, load_human_attention, save_model
 from aegis.attention.unet import AttentionUNet
 
 log = logging.getLogger(__name__)
@@ -68,8 +72,13 @@ def train(
     patience: int,
     seed: int,
     val_frames: int,
+    teacher: Path | None = None,
+    distill: float = 0.5,
 ) -> dict:
+    if not 0.0 <= distill <= 1.0:
+        raise ValueError(f"distill must be in [0, 1], got {distill!r}")
     torch.manual_seed(seed)
+    teacher_net = load_human_attention(teacher) if teacher is not None else None
     data = load_dataset(data_dir)
     tr, va = split_index(data, "train"), split_index(data, "val")
     if tr.numel() == 0 or va.numel() == 0:
@@ -88,7 +97,14 @@ def train(
         run = 0.0
         for i in range(0, order.numel(), batch_size):
             x, y, _ = batch(data, order[i : i + batch_size])
-            loss = F.binary_cross_entropy_with_logits(model.logits(x), y)
+            logits = model.logits(x)
+            loss = F.binary_cross_entropy_with_logits(logits, y)
+            if teacher_net is not None:
+                with torch.no_grad():
+                    soft = teacher_net(x)
+                loss = (1.0 - distill) * loss + distill * F.binary_cross_entropy_with_logits(
+                    logits, soft
+                )
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -98,7 +114,10 @@ def train(
         log.info("epoch %d train %.5f val %.5f", epoch, run / order.numel(), v)
         if v < best:
             best, best_epoch = v, epoch
-            save_model(model, out, {"val_bce": v, "epoch": epoch, "width": width})
+            meta = {"val_bce": v, "epoch": epoch, "width": width}
+            if teacher is not None:
+                meta.update(teacher=str(teacher), distill=distill)
+            save_model(model, out, meta)
         elif epoch - best_epoch >= patience:
             log.info("early stop at epoch %d (best %d)", epoch, best_epoch)
             break
@@ -109,6 +128,8 @@ def train(
         "seconds": time.perf_counter() - t0,
         "train_frames": int(tr.numel()),
         "width": width,
+        "teacher": None if teacher is None else str(teacher),
+        "distill": distill if teacher is not None else 0.0,
     }
 
 
@@ -125,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--patience", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--teacher", type=Path, default=None, help="weights of a teacher network")
+    p.add_argument("--distill", type=float, default=0.5, help="weight of the teacher term")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     torch.set_num_threads(args.threads)
@@ -139,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         patience=args.patience,
         seed=args.seed,
         val_frames=args.val_frames,
+        teacher=args.teacher,
+        distill=args.distill,
     )
     res["command"] = "python -m aegis.attention.train " + shlex.join(sys.argv[1:])
     (args.out.parent / f"{args.out.stem}.train.json").write_text(json.dumps(res, indent=1))

@@ -1,0 +1,53 @@
+"""Attention-network training, including distillation from a teacher network."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from aegis.attention.dataset import load_dataset, write_card
+from aegis.attention.model_io import load_human_attention
+from aegis.attention.record import record
+from aegis.attention.train import split_index, train
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("gaze_train")
+    record(
+        root,
+        scenarios=["car_following"],
+        towns=["train"],
+        participant_ids=[0, 14],  # one training and one validation participant
+        episodes=1,
+        max_steps=40,
+    )
+    write_card(root, synthetic=True, command="test")
+    return root
+
+
+KW = dict(epochs=3, frames_per_epoch=32, batch_size=8, lr=5e-3, patience=5, seed=0, val_frames=16)
+
+
+def test_student_distilled_from_teacher_moves_towards_it(data_dir, tmp_path):
+    torch.set_num_threads(1)
+    teacher = tmp_path / "teacher.pt"
+    train(data_dir, teacher, width=6, **KW)
+    res = {}
+    for lam in (0.0, 1.0):
+        out = tmp_path / f"student{lam}.pt"
+        info = train(data_dir, out, width=3, teacher=teacher, distill=lam, **KW)
+        assert info["teacher"] == str(teacher)
+        res[lam] = load_human_attention(out)
+    assert torch.load(tmp_path / "student1.0.pt", weights_only=True)["meta"]["distill"] == 1.0
+    data = load_dataset(data_dir)
+    x = data["frame"][split_index(data, "val")][:16]
+    with torch.no_grad():
+        t = load_human_attention(teacher)(x)
+        gap = {lam: float((m(x) - t).abs().mean()) for lam, m in res.items()}
+    assert gap[1.0] < gap[0.0], gap
+
+
+def test_distill_weight_is_checked(data_dir, tmp_path):
+    with pytest.raises(ValueError, match="distill"):
+        train(data_dir, tmp_path / "x.pt", width=3, distill=1.5, **KW)
