@@ -51,3 +51,20 @@ def test_student_distilled_from_teacher_moves_towards_it(data_dir, tmp_path):
 def test_distill_weight_is_checked(data_dir, tmp_path):
     with pytest.raises(ValueError, match="distill"):
         train(data_dir, tmp_path / "x.pt", width=3, distill=1.5, **KW)
+
+
+def test_batchnorm_folding_is_exact():
+    from aegis.attention.unet import AttentionUNet
+
+    torch.manual_seed(0)
+    net = AttentionUNet(width=4)
+    net.train()
+    x = torch.randint(0, 28, (4, 72, 128), dtype=torch.uint8)
+    for _ in range(3):  # move the running statistics away from their init
+        net(x)
+    net.eval()
+    with torch.no_grad():
+        ref = net(x)
+        fused = net.fuse_batchnorm()
+        assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
+        torch.testing.assert_close(fused(x), ref, atol=1e-5, rtol=1e-4)

@@ -21,7 +21,9 @@ def save_model(model: AttentionUNet, path: Path, meta: dict) -> None:
 
 def load_human_attention(path: str | Path | None = None) -> AttentionUNet:
     """The frozen human-attention network: uint8 class ids ``(B, 72, 128)`` → maps
-    ``(B, 72, 128)`` in [0, 1]. Loads the weights shipped in the package by default."""
+    ``(B, 72, 128)`` in [0, 1]. Loads the weights shipped in the package by default; the
+    returned module is in eval mode with BatchNorm folded into the convolutions and
+    channels-last weights (inference only)."""
     path = Path(path) if path is not None else WEIGHTS
     if not path.exists():
         raise FileNotFoundError(
@@ -36,7 +38,7 @@ def load_human_attention(path: str | Path | None = None) -> AttentionUNet:
         raise RuntimeError(
             f"human-attention weights {str(path)!r} are corrupt or incompatible: {err}"
         ) from err
-    model.eval()
+    model.fuse_batchnorm()  # eval mode, BatchNorm folded into the convolutions (exact)
     for p in model.parameters():
         p.requires_grad_(False)
     return model.to(memory_format=torch.channels_last)

@@ -57,3 +57,17 @@ class AttentionUNet(nn.Module):
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.logits(frames))
+
+    @torch.no_grad()
+    def fuse_batchnorm(self) -> AttentionUNet:
+        """Fold every BatchNorm into the convolution before it (exact in eval mode: the
+        running statistics become the convolution's scale and bias); returns ``self``,
+        switched to eval mode. One op fewer per layer at inference."""
+        self.eval()
+        for block in (self.e1, self.e2, self.e3, self.d2, self.d1):
+            for i in (0, 3):
+                conv, bn = block[i], block[i + 1]
+                if isinstance(bn, nn.BatchNorm2d):
+                    block[i] = nn.utils.fusion.fuse_conv_bn_eval(conv, bn)
+                    block[i + 1] = nn.Identity()
+        return self

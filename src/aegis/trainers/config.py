@@ -54,7 +54,9 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "lr_critic": 2e-4,
         "lr_decay": 0.995,
         "utd_ratio": 1.0,
-        "tau": 0.001,
+        # TD3 paper's τ; the authors' code uses 0.001, which needs ~1/τ updates per Bellman
+        # backup through the target critic — too slow for ~100-step episodes in 30 minutes
+        "tau": 0.005,
     },
     "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 50_000},
     # --method bc: the actor is first fitted (MSE) to the scripted driver's actions on the
