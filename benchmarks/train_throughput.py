@@ -3,10 +3,12 @@
     python benchmarks/train_throughput.py [--updates 40] [--frames 600] [--compile]
 
 Part 1 times the guided TD3 update (critic step + actor step + soft target update) of the
-paper's networks, side by side: 1 vs 2 torch threads, channels-last inputs, and
-``torch.compile`` (with ``--compile``). Part 2 runs a short real training run (TD3 on the
-left turn, AEGIS by default, one update per frame) and prints the share of wall-clock spent
-collecting (env + policy), in the attention network, and in updates.
+paper's networks, side by side: the naive layout (TorchRL's two independent critics under
+``vmap``, contiguous memory) on 1 and 2 threads, then the optimised one the trainer uses (one
+critic encoder shared by the two Q heads, channels-last convolutions, the actor loss running
+Q1 only), and ``torch.compile`` (with ``--compile``). Part 2 runs a short real training run
+(TD3 on the left turn, AEGIS by default, one update per frame) and prints the share of
+wall-clock spent collecting (env + policy), in the attention network, and in updates.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import time
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
-from torchrl.objectives import SoftUpdate
+from torchrl.objectives import SoftUpdate, TD3Loss
 
 from aegis.trainers.config import load_config
 from aegis.trainers.factories import make_td3_loss, make_td3_modules
@@ -46,12 +48,20 @@ def _batch(b: int, memory_format=torch.contiguous_format) -> TensorDict:
 
 
 def updates_per_second(
-    threads: int, n: int, *, channels_last: bool = False, compile_: bool = False
+    threads: int, n: int, *, optimised: bool = True, compile_: bool = False
 ) -> float:
     torch.set_num_threads(threads)
-    cfg = load_config("td3", scenario="left_turn", overrides=[("method", "vanilla")])
+    cfg = load_config(
+        "td3",
+        scenario="left_turn",
+        overrides=[("method", "vanilla"), ("network.shared_critic_encoder", str(optimised))],
+    )
     spec = Bounded(-1.0, 1.0, (1,))
     actor, critic, _ = make_td3_modules(cfg, spec)
+    if not optimised:  # the actor's encoder back to contiguous memory
+        enc = actor.module.encoder
+        enc.memory_format = torch.contiguous_format
+        enc.conv.to(memory_format=torch.contiguous_format)
     if compile_:
         actor.module = torch.compile(actor.module)
         critic.module = torch.compile(critic.module)
@@ -60,15 +70,14 @@ def updates_per_second(
     pa = [p for p in loss.actor_network_params.values(True, True) if p.requires_grad]
     pc = [p for p in loss.qvalue_network_params.values(True, True) if p.requires_grad]
     oa, oc = torch.optim.Adam(pa, 5e-4), torch.optim.Adam(pc, 2e-4)
-    mf = torch.channels_last if channels_last else torch.contiguous_format
-    td = _batch(16, mf)
+    td = _batch(16)
 
     def one() -> None:
         lq, _ = loss.value_loss(td)
         oc.zero_grad(set_to_none=True)
         lq.backward()
         oc.step()
-        la, _ = loss.actor_loss(td)
+        la, _ = loss.actor_loss(td) if optimised else TD3Loss.actor_loss(loss, td)
         oa.zero_grad(set_to_none=True)
         la.backward()
         oa.step()
@@ -125,25 +134,29 @@ def main() -> None:
     )
     args = p.parse_args()
     rows = [
-        ("TD3 update, 1 thread", updates_per_second(1, args.updates)),
-        ("TD3 update, 2 threads", updates_per_second(2, args.updates)),
         (
-            "TD3 update, 2 threads, channels-last input",
-            updates_per_second(2, args.updates, channels_last=True),
+            "naive (2 vmapped critics), 1 thread",
+            updates_per_second(1, args.updates, optimised=False),
         ),
+        (
+            "naive (2 vmapped critics), 2 threads",
+            updates_per_second(2, args.updates, optimised=False),
+        ),
+        ("optimised (shared twin encoder), 1 thread", updates_per_second(1, args.updates)),
+        ("optimised (shared twin encoder), 2 threads", updates_per_second(2, args.updates)),
     ]
     if args.compile:
         rows.append(
             (
-                "TD3 update, 2 threads, torch.compile",
+                "optimised + torch.compile, 2 threads",
                 updates_per_second(2, args.updates, compile_=True),
             )
         )
     base = rows[0][1]
     print(f"\nguided-TD3 gradient updates at batch 16 (reference: {PAPER_NAIVE})\n")
-    print(f"{'':48s} {'updates/s':>10s} {'vs 1 thread':>12s}")
+    print(f"{'':48s} {'updates/s':>10s} {'vs naive 1 thread':>18s}")
     for name, r in rows:
-        print(f"{name:48s} {r:10.1f} {r / base:12.2f}")
+        print(f"{name:48s} {r:10.1f} {r / base:18.2f}")
     torch.set_num_threads(2)
     sh = training_shares(args.frames, args.method)
     print(
