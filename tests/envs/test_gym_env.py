@@ -37,3 +37,38 @@ def test_gym_seed_determinism_and_render():
         assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
     finally:
         env.close()
+
+
+def test_action_repeat_holds_the_action_and_sums_the_reward():
+    """k SUMO steps per action: same trajectory as k single steps, reward and terms summed,
+    stopping at the episode's end (one libsumo per process: the two envs run in turn)."""
+    a = np.array([0.5], np.float32)
+    one = gym.make("aegis/CarFollowing-v0", action_repeat=1)
+    try:
+        one.reset(seed=2)
+        ref = []
+        for _ in range(3):
+            rs, idle = 0.0, 0.0
+            for _ in range(4):
+                o1, r1, _, _, i1 = one.step(a)
+                rs += r1
+                idle += i1["reward_terms"]["gap"]
+            ref.append((o1["pixels"], rs, idle))
+    finally:
+        one.close()
+    four = gym.make("aegis/CarFollowing-v0", action_repeat=4)
+    try:
+        four.reset(seed=2)
+        for px, rs, gap in ref:
+            o4, r4, _, _, i4 = four.step(a)
+            assert np.array_equal(px, o4["pixels"])
+            assert abs(r4 - rs) < 1e-6 and abs(i4["reward_terms"]["gap"] - gap) < 1e-9
+        four.reset(seed=0)
+        steps, done = 0, False
+        while not done:
+            _, _, term, trunc, info = four.step(np.array([1.0], np.float32))
+            done, steps = term or trunc, steps + 1
+        assert info["collision"]  # full throttle still crashes, within fewer decisions
+        assert steps < four.unwrapped.core.steps <= 4 * steps
+    finally:
+        four.close()

@@ -72,6 +72,10 @@ class DrivingCore:
         instance: also return instance-id images.
         fixed_action: if set, every action is replaced by this value (paper's fixed-action
             evaluation uses throttle 0.6).
+        action_repeat: simulation steps per action (HighwayEnv's simulation vs policy
+            frequency): the action is held for up to this many SUMO steps, stopping early at
+            a collision, the goal or the time limit; the reward and its terms are summed over
+            them, the cameras render once, after the last. 1 = act at every 0.1 s step.
     """
 
     def __init__(
@@ -82,9 +86,13 @@ class DrivingCore:
         attention_size: tuple[int, int] | None = None,
         instance: bool = False,
         fixed_action: float | None = None,
+        action_repeat: int = 1,
     ) -> None:
         if fixed_action is not None and not -1.0 <= fixed_action <= 1.0:
             raise ValueError(f"fixed_action must be in [-1, 1], got {fixed_action!r}")
+        if not isinstance(action_repeat, int) or action_repeat < 1:
+            raise ValueError(f"action_repeat must be an int >= 1, got {action_repeat!r}")
+        self.action_repeat = action_repeat
         self.scenario = scenario
         self.cfg = scenario.config
         self.sim = SumoSession(scenario.files, step_length=self.cfg["step_length"])
@@ -128,6 +136,22 @@ class DrivingCore:
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {action!r}")
         a = min(max(a, -1.0), 1.0)
+        w = self.cfg["reward"]
+        reward, summed = 0.0, None
+        for _ in range(self.action_repeat):
+            self._sim_step(a)
+            terms = self.info.reward_terms
+            reward += float(sum(w[k] * terms[k] for k in terms))
+            summed = dict(terms) if summed is None else {k: summed[k] + terms[k] for k in terms}
+            terminated = self.info.collision or self.info.goal
+            truncated = (not terminated) and self.steps >= self.cfg["time_limit"]
+            if terminated or truncated:
+                break
+        self.info.reward_terms = summed
+        return self._observe(), reward, terminated, truncated, self.info.as_dict()
+
+    def _sim_step(self, a: float) -> None:
+        """One SUMO step under action ``a`` in [−1, 1]; updates ``world`` and ``info``."""
         e = self.cfg["ego"]
         acc = a * (e["max_accel"] if a >= 0 else e["max_brake"])
         v = min(max(self.world.ego.speed + acc * self.sim.step_length, 0.0), e["max_speed"])
@@ -138,12 +162,6 @@ class DrivingCore:
         sumo_hit = self.sim.ego_collided()
         self._read_world()
         self.info = self._measure(collided=sumo_hit)
-        terms = self.info.reward_terms
-        w = self.cfg["reward"]
-        reward = float(sum(w[k] * terms[k] for k in terms))
-        terminated = self.info.collision or self.info.goal
-        truncated = (not terminated) and self.steps >= self.cfg["time_limit"]
-        return self._observe(), reward, terminated, truncated, self.info.as_dict()
 
     def close(self) -> None:
         self.sim.close()

@@ -31,6 +31,7 @@ class DrivingEnv(gym.Env):
         fixed_action: replace every action by this value (paper: throttle 0.6).
         attention: also render 72×128 frames for the human-attention network.
         instance: also return instance-id images.
+        action_repeat: SUMO steps per action (see :class:`~aegis.envs.core.DrivingCore`).
         render_mode: ``"rgb_array"`` or None.
     """
 
@@ -46,6 +47,7 @@ class DrivingEnv(gym.Env):
         fixed_action: float | None = None,
         attention: bool = False,
         instance: bool = False,
+        action_repeat: int = 1,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -59,7 +61,9 @@ class DrivingEnv(gym.Env):
             attention_size=ATTENTION_SIZE if attention else None,
             instance=instance,
             fixed_action=fixed_action,
+            action_repeat=action_repeat,
         )
+        self.metadata = {**self.metadata, "render_fps": 10 / action_repeat}
         n = len(self.core.cameras)
         obs = {"pixels": spaces.Box(0, C.NUM_CLASSES - 1, (n, *POLICY_SIZE), np.uint8)}
         if attention:

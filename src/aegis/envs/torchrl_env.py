@@ -37,6 +37,7 @@ class AegisEnv(EnvBase):
         fixed_action: replace actions by this value (fixed-action evaluation).
         attention: also emit ``attention_pixels`` at 72×128.
         expert: also emit ``expert_action``, the scripted driver's action in [−1, 1].
+        action_repeat: SUMO steps per action (see :class:`~aegis.envs.core.DrivingCore`).
         device: torch device of the emitted tensors.
     """
 
@@ -50,6 +51,7 @@ class AegisEnv(EnvBase):
         fixed_action: float | None = None,
         attention: bool = False,
         expert: bool = False,
+        action_repeat: int = 1,
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
@@ -59,6 +61,7 @@ class AegisEnv(EnvBase):
             self.scenario,
             fixed_action=fixed_action,
             attention_size=ATTENTION_SIZE if attention else None,
+            action_repeat=action_repeat,
         )
         self.attention = attention
         self.expert = expert

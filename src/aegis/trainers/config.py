@@ -26,6 +26,7 @@ _COMMON: dict[str, Any] = {
         "town": "train",
         "case": None,
         "frames": 3,
+        "action_repeat": 1,  # SUMO steps (0.1 s) per policy decision
         "scenario_config": {},
     },
     "network": {"channels": [6, 16], "d": 12, "hidden": 256},

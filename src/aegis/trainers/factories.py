@@ -36,6 +36,7 @@ def make_env(
         fixed_action=fixed_action,
         attention=cfg["method"] == "aegis",  # 72×128 frames for the human-attention network
         expert=expert_warmup(cfg),
+        action_repeat=e.get("action_repeat", 1),
     )
     return TransformedEnv(
         base,
