@@ -1,12 +1,12 @@
 """Evidence that TD3 learns: success rate vs env frames in the train town, with wall-clock.
 
     python benchmarks/learning_curves.py --scenarios left_turn car_following \\
-        --methods aegis vanilla --seeds 0 1 2 --minutes 30 [--parallel 2]
+        --methods aegis vanilla --seeds 0 1 2 --frames 20000 [--parallel 2] [--extra --k=v …]
 
-Each run is a real ``aegis.trainers.td3`` process with a wall-clock budget (frames are set
-from a measured rate); the script reads the runs' csv metrics and prints eval success per
-checkpointed frame count, the final train-town success and wall-clock per run, and the mean
-± std over seeds. Runs that exist are reused (``--resume`` continues them).
+Each run is a real ``aegis.trainers.td3`` process (one torch thread; ``--parallel`` runs at
+once); the script reads the runs' csv metrics and prints eval success per evaluated frame
+count, the final train-town success and wall-clock per run, and the mean ± std over seeds.
+Runs that exist are reused (``--resume`` continues them).
 """
 
 from __future__ import annotations

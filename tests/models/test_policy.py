@@ -7,7 +7,8 @@ from aegis.models import AttentionPolicy, PPOActorNet, QValueNet, grid_shape
 
 def test_shapes_and_ranges():
     p = AttentionPolicy(hidden=32)
-    a, ttc, att = p(torch.randint(0, 28, (5, 3, 45, 80), dtype=torch.uint8))
+    a, ttc, att, pre = p(torch.randint(0, 28, (5, 3, 45, 80), dtype=torch.uint8))
+    torch.testing.assert_close(a, torch.tanh(pre))
     assert a.shape == (5, 1) and ttc.shape == (5, 1) and att.shape == (5, 7, 16)
     assert (a.abs() <= 1).all() and (ttc >= 0).all() and (ttc <= 5).all()
     torch.testing.assert_close(att.sum((-1, -2)), torch.ones(5))
@@ -25,10 +26,10 @@ def test_action_depends_on_attention_output():
     torch.manual_seed(0)
     p = AttentionPolicy(hidden=32)
     x = torch.randint(0, 28, (3, 3, 45, 80), dtype=torch.uint8)
-    a0, _, m0 = p(x)
+    a0, _, m0, _ = p(x)
     with torch.no_grad():
         p.encoder.qkv.weight[:12].mul_(5.0)  # the query projection
-    a1, _, m1 = p(x)
+    a1, _, m1, _ = p(x)
     assert not torch.allclose(m0, m1)
     assert not torch.allclose(a0, a1)
 

@@ -33,6 +33,9 @@ class GuidedTD3Loss(TD3Loss):
         guidance: the attention term (``None`` = Vanilla).
         ttc: the TTC term (``None`` = off).
         twin_heads: the critic carries both twins as output columns.
+        preact_l2: weight of ``loss_preact = mean(action_preact²)`` on the actor — keeps its
+            tanh out of saturation (a saturated tanh passes no critic gradient, so an actor
+            pushed to full brake by Adam's sign-like steps never comes back); 0 = off.
         **kwargs: :class:`TD3Loss` keyword arguments.
     """
 
@@ -44,8 +47,11 @@ class GuidedTD3Loss(TD3Loss):
         guidance: AttentionGuidanceLoss | None,
         ttc: TTCLoss | None,
         twin_heads: bool = False,
+        preact_l2: float = 0.0,
         **kwargs,
     ) -> None:
+        if preact_l2 < 0:
+            raise ValueError(f"preact_l2 must be >= 0, got {preact_l2!r}")
         if twin_heads:
             if kwargs.setdefault("num_qvalue_nets", 1) != 1:
                 raise ValueError(
@@ -53,6 +59,7 @@ class GuidedTD3Loss(TD3Loss):
                 )
         super().__init__(actor_network, qvalue_network, **kwargs)
         self.twin_heads = twin_heads
+        self.preact_l2 = float(preact_l2)
         self.guidance = guidance
         self.ttc = ttc
 
@@ -117,6 +124,12 @@ class GuidedTD3Loss(TD3Loss):
         )
         zero = torch.zeros((), device=loss_actor.device)
         out = {"loss_actor": loss_actor, "state_action_value_actor": q1.detach().mean()}
+        pre = td.get("action_preact", None)
+        if self.preact_l2 > 0 and pre is not None:
+            loss_actor = loss_actor + self.preact_l2 * pre.pow(2).mean()
+            out["loss_actor"] = loss_actor
+        if pre is not None:
+            out["action_saturated"] = (pre.detach().abs() > 3.0).float().mean()
         if self.guidance is not None:
             out.update(self.guidance(td).to_dict())
         else:

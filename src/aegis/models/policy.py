@@ -118,7 +118,9 @@ def _mlp(i: int, hidden: int, o: int) -> nn.Sequential:
 
 
 class AttentionPolicy(nn.Module):
-    """Deterministic TD3 actor: ``pixels`` → ``(action, ttc_pred, machine_attention)``.
+    """Deterministic TD3 actor: ``pixels`` → ``(action, ttc_pred, machine_attention,
+    action_preact)``; ``action = tanh(action_preact)`` (the pre-activation lets a loss keep
+    the tanh out of saturation, where its gradient vanishes).
 
     Args:
         hidden: MLP width.
@@ -134,9 +136,14 @@ class AttentionPolicy(nn.Module):
 
     def forward(self, pixels: torch.Tensor):
         e, att, lead = self.encoder(pixels)
-        action = torch.tanh(self.action_head(e))
+        pre = self.action_head(e)
         ttc = TTC_RANGE * torch.sigmoid(self.ttc_head(e))
-        return (action.reshape(*lead, 1), ttc.reshape(*lead, 1), att.reshape(*lead, *att.shape[1:]))
+        return (
+            torch.tanh(pre).reshape(*lead, 1),
+            ttc.reshape(*lead, 1),
+            att.reshape(*lead, *att.shape[1:]),
+            pre.reshape(*lead, 1),
+        )
 
 
 class PPOActorNet(nn.Module):

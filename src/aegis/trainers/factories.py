@@ -16,7 +16,7 @@ from aegis.models.exploration import ExpertWarmup
 from aegis.models.policy import grid_shape
 
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
-ACTOR_OUT = ["action", "ttc_pred", "machine_attention"]
+ACTOR_OUT = ["action", "ttc_pred", "machine_attention", "action_preact"]
 
 
 def n_cameras(scenario: str) -> int:
@@ -122,6 +122,7 @@ def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3L
         loss_function="l2",
         policy_noise=cfg["loss"]["policy_noise"],
         noise_clip=cfg["loss"]["noise_clip"],
+        preact_l2=cfg["loss"].get("preact_l2", 0.0),
     )
     loss.make_value_estimator(gamma=cfg["loss"]["gamma"])
     return loss

@@ -47,6 +47,7 @@ from aegis.trainers.loop import (
     switch_off_targets,
     timed_eval,
 )
+from aegis.trainers.multistep import MultiStepReturns
 
 log = logging.getLogger(__name__)
 
@@ -138,6 +139,10 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         batch_size=cfg["replay_buffer"]["batch_size"],
     )
     stats = EpisodeStats()
+    lc = cfg["loss"]
+    nstep = (
+        MultiStepReturns(gamma=lc["gamma"], n_steps=lc["n_steps"]) if lc["n_steps"] > 1 else None
+    )
     frames = updates = 0
     bc_done = cfg["method"] != "bc"
     timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
@@ -209,7 +214,9 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             timers["collect"] += time.perf_counter() - t_last
             n = batch.numel()
             frames += n
-            rb.extend(batch.reshape(-1))
+            # n-step returns: "next" becomes the observation n decisions ahead, the reward
+            # their discounted sum, and TD(0) discounts by γ^steps_to_next_obs
+            rb.extend((nstep(batch.clone()) if nstep is not None else batch).reshape(-1))
             for m in explore.module[1:]:
                 m.step(n)
             for _ in range(stats.update(batch)):
