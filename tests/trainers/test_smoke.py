@@ -165,6 +165,9 @@ def test_td3_aegis_with_shipped_attention(tmp_path):
             "--collector.init_random_frames=50",
             "--optim.utd_ratio=0.2",
             "--loss.guidance_updates=10",
+            "--loss.n_steps=3",
+            "--loss.preact_l2=0.001",
+            "--env.action_repeat=2",
             "--eval.every_frames=1000",
             *TD3_FAST,
         ]
@@ -172,4 +175,5 @@ def test_td3_aegis_with_shipped_attention(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
     assert int(ck["loss"]["guidance.updates"]) == ck["updates"] >= 10
+    assert (run / "metrics" / "scalars" / "losses" / "action_saturated.csv").exists()
     assert "attention targets switched off" in r.stderr
