@@ -43,7 +43,7 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     # aegis.models.exploration
     "collector": {
         "frames_per_batch": 50,
-        "init_random_frames": 3_000,
+        "init_random_frames": 1_500,
         "warmup": "expert",
         "warmup_noise": 0.5,
     },
@@ -59,7 +59,7 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         # backup through the target critic — too slow for ~100-step episodes in 30 minutes
         "tau": 0.005,
     },
-    "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 50_000},
+    "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 20_000},
     # --method bc: the actor is first fitted (MSE) to the scripted driver's actions on the
     # warm-up frames, the critic then fitted to it (critic_updates, counted as updates), and
     # TD3 fine-tunes both (paper's BC baseline)
@@ -77,6 +77,10 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "preact_l2": 0.0,  # actor penalty on the pre-tanh action (anti-saturation); 0 = off
     },
 }
+
+# TD3 decides every 4 SUMO steps (0.4 s): one 0.1 s action barely changes the outcome, so
+# the critic's ∂Q/∂a is noise and the actor drifts into a saturated full brake
+TD3_DEFAULTS["env"] = {**TD3_DEFAULTS["env"], "action_repeat": 4}
 
 PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     "algo": "ppo",
