@@ -73,8 +73,8 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "policy_noise": 0.2,
         "noise_clip": 0.5,
         "policy_delay": 1,
-        "n_steps": 1,  # n-step TD targets (TorchRL MultiStep); 1 = the paper's TD(0)
-        "preact_l2": 0.0,  # actor penalty on the pre-tanh action (anti-saturation); 0 = off
+        "n_steps": 3,  # n-step TD targets (TorchRL MultiStep); 1 = the paper's TD(0)
+        "preact_l2": 1e-3,  # actor penalty on the pre-tanh action (anti-saturation); 0 = off
     },
 }
 
