@@ -200,13 +200,18 @@ def _twin_cfg(shared: bool) -> dict:
     return {**CFG, "network": {**CFG["network"], "shared_critic_encoder": shared}}
 
 
-def test_twin_head_critic_value_loss_by_hand():
-    """One encoder, two heads: target r + γ·min(Q1', Q2')(s', π'(s')+ε), loss Σ_heads MSE."""
+def _twin_loss(shared: bool = True):
+    """Actor, critic and guided TD3 loss (seeded) with or without the shared twin encoder."""
     torch.manual_seed(0)
-    cfg = _twin_cfg(True)
+    cfg = _twin_cfg(shared)
     spec = Bounded(-1.0, 1.0, (1,))
     actor, critic, _ = make_td3_modules(cfg, spec)
-    loss = make_td3_loss(cfg, actor, critic, spec)
+    return actor, critic, make_td3_loss(cfg, actor, critic, spec)
+
+
+def test_twin_head_critic_value_loss_by_hand():
+    """One encoder, two heads: target r + γ·min(Q1', Q2')(s', π'(s')+ε), loss Σ_heads MSE."""
+    actor, critic, loss = _twin_loss()
     assert loss.twin_heads and loss.num_qvalue_nets == 1
     td = _batch()
     td["next", "done"][0] = True
@@ -235,11 +240,7 @@ def test_twin_head_critic_value_loss_by_hand():
 
 
 def test_twin_head_actor_loss_is_minus_q1():
-    torch.manual_seed(0)
-    cfg = _twin_cfg(True)
-    spec = Bounded(-1.0, 1.0, (1,))
-    actor, critic, _ = make_td3_modules(cfg, spec)
-    loss = make_td3_loss(cfg, actor, critic, spec)
+    actor, critic, loss = _twin_loss()
     td = _batch()
     ours = loss.actor_terms(td)["loss_actor"]
     with torch.no_grad():

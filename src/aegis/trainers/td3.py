@@ -10,6 +10,7 @@ that ``--resume`` continues from.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -225,22 +226,19 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             metrics: dict[str, float] = {}
             t0 = time.perf_counter()
             if frames >= cfg["collector"]["init_random_frames"] and len(rb) >= rb._batch_size:
+                update = functools.partial(
+                    _update, loss, rb, opt_a, opt_c, updater, metrics=metrics
+                )
                 if not bc_done:
                     b = cfg["bc"]
                     metrics["losses/bc_mse"] = bc_pretrain(
                         loss, rb, updates=b["updates"], lr=b["lr"], batch_size=b["batch_size"]
                     )
                     # fit the critic to the cloned policy before its gradients move the actor
-                    updates = _update(
-                        loss,
-                        rb,
-                        opt_a,
-                        opt_c,
-                        updater,
+                    updates = update(
                         n_updates=b["critic_updates"],
                         policy_delay=1,
                         updates=updates,
-                        metrics=metrics,
                         train_actor=False,
                     )
                     bc_done = True
@@ -250,16 +248,10 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                         metrics["losses/bc_mse"],
                         b["critic_updates"],
                     )
-                updates = _update(
-                    loss,
-                    rb,
-                    opt_a,
-                    opt_c,
-                    updater,
+                updates = update(
                     n_updates=max(1, int(n * o["utd_ratio"])),
                     policy_delay=cfg["loss"]["policy_delay"],
                     updates=updates,
-                    metrics=metrics,
                 )
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
