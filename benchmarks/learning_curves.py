@@ -86,7 +86,7 @@ def main() -> None:
                 wall[job] = time.time() - t0
                 running.remove((proc, job, t0))
         time.sleep(5)
-    print(f"\n{'run':40s} {'frames':>8s} {'eval success by frames':40s} {'wall [min]':>10s}")
+    print(f"\n{'run':28s} {'frames':>7s} {'wall [min]':>10s}  eval success by frames")
     finals: dict[tuple, list[float]] = {}
     for sc, me, se in itertools.product(args.scenarios, args.methods, args.seeds):
         run = args.root / f"{sc}__{me}__{se}"
@@ -95,8 +95,8 @@ def main() -> None:
         last = ev[-1][1] if ev else float("nan")
         finals.setdefault((sc, me), []).append(last)
         print(
-            f"{run.name:40s} {ev[-1][0] if ev else 0:8d} {curve[:40]:40s} "
-            f"{wall.get((sc, me, se), float('nan')) / 60:10.1f}"
+            f"{run.name:28s} {ev[-1][0] if ev else 0:7d} "
+            f"{wall.get((sc, me, se), float('nan')) / 60:10.1f}  {curve}"
         )
     print("\nfinal train-town eval success, mean ± std over seeds")
     for (sc, me), v in finals.items():
