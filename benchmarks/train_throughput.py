@@ -69,7 +69,9 @@ def updates_per_second(
     upd = SoftUpdate(loss, tau=0.001)
     pa = [p for p in loss.actor_network_params.values(True, True) if p.requires_grad]
     pc = [p for p in loss.qvalue_network_params.values(True, True) if p.requires_grad]
-    oa, oc = torch.optim.Adam(pa, 5e-4), torch.optim.Adam(pc, 2e-4)
+    fused = True if optimised else None  # the trainer uses fused Adam
+    oa = torch.optim.Adam(pa, 5e-4, fused=fused)
+    oc = torch.optim.Adam(pc, 2e-4, fused=fused)
     td = _batch(16)
 
     def one() -> None:

@@ -147,11 +147,12 @@ class AttentionPolicy(nn.Module):
 
 
 class PPOActorNet(nn.Module):
-    """PPO actor: ``pixels`` → ``(loc, scale, ttc_pred, machine_attention)`` for a TanhNormal."""
+    """PPO actor: ``pixels`` → ``(loc, scale, ttc_pred, machine_attention)`` for a TanhNormal
+    (TorchRL's PPO machinery may ``vmap`` it, so the encoder keeps contiguous memory)."""
 
     def __init__(self, *, hidden: int = 256, min_scale: float = 1e-3, **encoder) -> None:
         super().__init__()
-        self.encoder = AttentionEncoder(**encoder)
+        self.encoder = AttentionEncoder(**{**encoder, "channels_last": False})
         n = self.encoder.out_features
         self.head = _mlp(n, hidden, 2)
         self.ttc_head = _mlp(n, hidden // 2, 1)
@@ -207,11 +208,12 @@ class TwinQValueNet(nn.Module):
 
 
 class ValueNet(nn.Module):
-    """State value ``V(pixels)`` for PPO."""
+    """State value ``V(pixels)`` for PPO (TorchRL's GAE runs it under ``vmap``: contiguous
+    memory)."""
 
     def __init__(self, *, hidden: int = 256, **encoder) -> None:
         super().__init__()
-        self.encoder = AttentionEncoder(**encoder)
+        self.encoder = AttentionEncoder(**{**encoder, "channels_last": False})
         self.head = _mlp(self.encoder.out_features, hidden, 1)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
