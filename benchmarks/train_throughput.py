@@ -29,11 +29,11 @@ from aegis.trainers.factories import make_td3_loss, make_td3_modules
 PAPER_NAIVE = "~13 updates/s (1 thread), ~15 (2 threads) for a plain PyTorch version (issue #4)"
 
 
-def _batch(b: int, memory_format=torch.contiguous_format) -> TensorDict:
+def _batch(b: int) -> TensorDict:
     px = torch.randint(0, 28, (b, 3, 45, 80), dtype=torch.uint8)
     return TensorDict(
         {
-            "pixels": px.contiguous(memory_format=memory_format),
+            "pixels": px,
             "action": torch.rand(b, 1) * 2 - 1,
             "ttc": torch.rand(b, 1) * 5,
             "next": {
