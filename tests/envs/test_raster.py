@@ -66,6 +66,23 @@ def test_order_of_actors_does_not_matter():
     np.testing.assert_array_equal(one, two)
 
 
+def test_overlapping_objects_of_one_class_paint_their_union():
+    # two buildings of one class (instance 0) overlapping in the image: OpenCV fills several
+    # polygons of one fillPoly call even-odd, which would leave their overlap unpainted
+    def block(x, y):
+        return Prism(C.BUILDING, np.array([[x, y], [x + 6, y], [x + 6, y + 6], [x, y + 6]]), 0, 8)
+
+    near, far = block(15.0, 5.0), block(25.0, 3.0)
+    scene_both = _scene([near, far])
+    both = Rasteriser(scene_both, rig("forward")).render(EGO, Actors())[0]
+    a = Rasteriser(_scene([near]), rig("forward")).render(EGO, Actors())[0]
+    b = Rasteriser(_scene([far]), rig("forward")).render(EGO, Actors())[0]
+    overlap = (a == C.BUILDING) & (b == C.BUILDING)
+    assert overlap.sum() > 20  # the scene does overlap
+    union = (a == C.BUILDING) | (b == C.BUILDING)
+    np.testing.assert_array_equal(both == C.BUILDING, union)
+
+
 def test_near_plane_clipping_of_object_around_camera():
     wall = Prism(
         C.BUILDING, np.array([[-20.0, 3.0], [30.0, 3.0], [30.0, 4.0], [-20.0, 4.0]]), 0.0, 5.0

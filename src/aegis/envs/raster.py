@@ -289,16 +289,22 @@ class Rasteriser:
         z = h[..., 2]
         one = float(1 << _SHIFT)
         whole = z.min(axis=1) > _NEAR
-        items: list[tuple[int, np.ndarray]] = []
+        # per kept object: fixed-point image polygon (None: not drawn); ``clipped`` ones
+        # are already convex hulls (near-plane or guard-band clipping computed them)
+        polys: list[np.ndarray | None] = [None] * h.shape[0]
+        clipped: set[int] = set()
         if whole.any():
             iw = np.flatnonzero(whole)
             q = h[iw]
             uvf = q[..., :2] / q[..., 2:]
             uv = (uvf * one).astype(np.int32)
-            items = list(zip(iw.tolist(), uv, strict=True))
+            for i, pts in zip(iw.tolist(), uv, strict=True):
+                polys[i] = pts
             # polygons reaching far outside the image are slow to fill: clip them exactly
-            for j in np.flatnonzero(np.abs(uvf).max(axis=(1, 2)) > self._guard[k]):
-                items[j] = (items[j][0], self._clip_poly(uvf[j], k))
+            for j in np.flatnonzero(np.abs(uvf).max(axis=(1, 2)) > self._guard[k]).tolist():
+                i = int(iw[j])
+                polys[i] = self._clip_poly(uvf[j], k)
+                clipped.add(i)
         ip = np.flatnonzero(~whole & (z.max(axis=1) > _NEAR))
         if ip.size:
             # exact cull of near-plane-straddling objects: all vertices outside one side plane
@@ -312,54 +318,43 @@ class Rasteriser:
                 | (v > (hh + 1.0) * zz).all(1)
             )
             kinv = self._Kinv[k]
-            for i in ip[~out]:
+            for i in ip[~out].tolist():
                 p = self._clip_near(h[i] @ kinv.T)
                 if p.shape[0] < 3:
                     continue
                 uvz = p @ Km.T
-                items.append((int(i), self._clip_poly(uvz[:, :2] / uvz[:, 2:], k)))
-        if not items:
+                polys[i] = self._clip_poly(uvz[:, :2] / uvz[:, 2:], k)
+                clipped.add(i)
+        # far → near, one convex fill per object. (One fillPoly call for several polygons
+        # would be fewer calls, but OpenCV fills overlapping polygons of one call even-odd:
+        # where two same-class objects overlap, the overlap would be left unpainted.)
+        dist = ((ctr - c[None, :2]) ** 2).sum(1)
+        cls_l = cls.tolist()
+        hull, fill = cv2.convexHull, cv2.fillConvexPoly
+        if dst_i is None:
+            for j in np.argsort(-dist, kind="stable").tolist():
+                pts = polys[j]
+                if pts is not None:
+                    fill(dst, pts if j in clipped else hull(pts), cls_l[j], cv2.LINE_8, _SHIFT)
             return
-        ids = np.array([i for i, _ in items])
-        dist = ((ctr[ids] - c[None, :2]) ** 2).sum(1)
-        cls_l, inst_l = cls.tolist(), inst.tolist()
-        # far → near; consecutive objects of one class and instance share one fillPoly call
-        # (same colour, so their order within the run does not matter)
-        run: list[np.ndarray] = []
-        run_key = None
+        inst_l = inst.tolist()
         for j in np.argsort(-dist, kind="stable").tolist():
-            i, pts = items[j]
-            if len(pts) < 3:
-                continue
-            key = (cls_l[i], inst_l[i])
-            if key != run_key and run:
-                self._fill(dst, dst_i, run, run_key)
-                run = []
-            run_key = key
-            run.append(cv2.convexHull(pts))
-        if run:
-            self._fill(dst, dst_i, run, run_key)
+            pts = polys[j]
+            if pts is not None:
+                pts = pts if j in clipped else hull(pts)
+                fill(dst, pts, cls_l[j], cv2.LINE_8, _SHIFT)
+                fill(dst_i, pts, inst_l[j], cv2.LINE_8, _SHIFT)
 
-    def _clip_poly(self, uv: np.ndarray, k: int) -> np.ndarray:
+    def _clip_poly(self, uv: np.ndarray, k: int) -> np.ndarray | None:
         """Convex hull of image points clipped to a guard band around camera ``k``'s image
-        (exact inside the image), as fixed-point int32 for OpenCV. Filling polygons with
-        far-out vertices is ~100× slower in OpenCV than filling their clipped versions."""
+        (exact inside the image), as fixed-point int32 for OpenCV (None: nothing left).
+        Filling polygons with far-out vertices is ~100× slower in OpenCV than filling
+        their clipped versions."""
         hull = cv2.convexHull(uv.astype(np.float32))
         area, clipped = cv2.intersectConvexConvex(hull, self._band[k])
         if clipped is None or area <= 0:
-            return np.zeros((0, 2), np.int32)
+            return None
         return (clipped.reshape(-1, 2) * (1 << _SHIFT)).astype(np.int32)
-
-    @staticmethod
-    def _fill(dst: np.ndarray, dst_i: np.ndarray | None, polys: list, key: tuple) -> None:
-        if len(polys) == 1:
-            cv2.fillConvexPoly(dst, polys[0], key[0], cv2.LINE_8, _SHIFT)
-            if dst_i is not None:
-                cv2.fillConvexPoly(dst_i, polys[0], key[1], cv2.LINE_8, _SHIFT)
-            return
-        cv2.fillPoly(dst, polys, key[0], cv2.LINE_8, _SHIFT)
-        if dst_i is not None:
-            cv2.fillPoly(dst_i, polys, key[1], cv2.LINE_8, _SHIFT)
 
     @staticmethod
     def _clip_near(p: np.ndarray) -> np.ndarray:
