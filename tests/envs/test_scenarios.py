@@ -145,12 +145,17 @@ def test_same_seed_same_trajectory(core_factory, name):
                 break
         return np.stack(frames), np.array(xs)
 
+    # the first episode starts SUMO, later ones clear (or reload) it: an episode must not
+    # depend on the episodes before it — including one cut short with vehicles still
+    # waiting for insertion
     f1, x1 = run(3)
+    f3, _ = run(4)
+    core.reset(5)
+    core.step(0.0)
     f2, x2 = run(3)
     np.testing.assert_array_equal(f1, f2)
     np.testing.assert_array_equal(x1, x2)
     if not name.startswith("dos"):  # a fixed DOS case is the same episode for every seed
-        f3, _ = run(4)
         assert f3.shape != f1.shape or not np.array_equal(f1, f3)
 
 

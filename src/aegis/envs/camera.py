@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,18 +68,17 @@ class CameraSpec:
 
     def pose(self, ego_xy: np.ndarray, ego_yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """World→camera rotation ``R`` (3×3, rows x right, y down, z forward) and centre ``C``."""
-        yaw = ego_yaw + np.radians(self.yaw)
-        th = np.radians(self.pitch)
-        f = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-        left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
-        up = np.array([0.0, 0.0, 1.0])
-        z_c = np.cos(th) * f + np.sin(th) * up
-        up_c = -np.sin(th) * f + np.cos(th) * up
-        R = np.stack([-left, -up_c, z_c])
+        yaw = ego_yaw + math.radians(self.yaw)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        th = math.radians(self.pitch)
+        ct, st = math.cos(th), math.sin(th)
+        # rows: right = (sin, −cos, 0); down = −(−sinθ·forward + cosθ·up);
+        # optical axis = cosθ·forward + sinθ·up (forward = (cos, sin, 0) at the camera yaw)
+        R = np.array([[sy, -cy, 0.0], [st * cy, st * sy, -ct], [ct * cy, ct * sy, st]])
         c = np.array(
             [
-                ego_xy[0] + self.forward * np.cos(ego_yaw),
-                ego_xy[1] + self.forward * np.sin(ego_yaw),
+                ego_xy[0] + self.forward * math.cos(ego_yaw),
+                ego_xy[1] + self.forward * math.sin(ego_yaw),
                 self.mount_height,
             ]
         )

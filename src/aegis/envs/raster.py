@@ -42,6 +42,7 @@ def _edge_index() -> tuple[np.ndarray, np.ndarray]:
 
 
 _E0, _E1 = _edge_index()
+_PAD = np.array([0, 1, 2, 3, 3, 3, 3, 3] * 2)  # box corners → a padded prism's 2K vertices
 
 
 class Rasteriser:
@@ -79,21 +80,25 @@ class Rasteriser:
         self._build_ground()
         self._build_prisms()
         self._sky = [c.sky_mask() for c in self.cameras]
-        self._near_key: bytes | None = None
-        self._K = [c.intrinsics for c in self.cameras]
-        self._planes = [self._frustum(K) for K in self._K]
-        # columns: near (z), right, left, bottom, top plane normals in camera coordinates
-        self._plane_mat = [
-            np.array(
-                [
-                    [0.0, nx[0], -nx[0], 0.0, 0.0],
-                    [0.0, 0.0, 0.0, ny[0], -ny[0]],
-                    [1.0, nx[1], nx[1], ny[1], ny[1]],
-                ]
-            )
-            for nx, ny in self._planes
+        # with no camera roll the sky is the top rows: paint them, warp only the rows below
+        self._sky_rows = [int(m.all(axis=1).sum()) for m in self._sky]
+        for m, n in zip(self._sky, self._sky_rows, strict=True):
+            if m[n:].any() or not m[:n].all():
+                raise ValueError("sky mask is not a band of top rows (camera roll?)")
+        self._shift_rows = [
+            np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -float(n)], [0.0, 0.0, 1.0]])
+            for n in self._sky_rows
         ]
+        self._near_key: bytes | None = None
+        self._buf_verts = np.zeros((3, 2 * _K, 0))
+        self._s_reach2 = (self.max_range + self._s_rad) ** 2
+        self._K = [c.intrinsics for c in self.cameras]
         self._Kinv = [np.linalg.inv(K) for K in self._K]
+        # columns: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on (u·z, v·z, z)
+        self._side = [
+            np.array([[1.0, -1.0, 0.0, 0.0], [0.0, 0.0, 1.0, -1.0], [1.0, w + 1.0, 1.0, h + 1.0]])
+            for w, h in ((cam.width, cam.height) for cam in self.cameras)
+        ]
         self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
         self._band = [
             np.array(
@@ -135,22 +140,18 @@ class Rasteriser:
         self._s_foot = np.array([_pad_footprint(p.footprint) for p in prisms]).reshape(-1, _K, 2)
         self._s_z = np.array([[p.z0, p.z1] for p in prisms], dtype=np.float64).reshape(-1, 2)
         self._s_cls = np.array([p.cls for p in prisms], dtype=np.int64)
-        self._s_verts = self._extrude(self._s_foot, self._s_z)
+        # (coordinate, vertex, object) layout: numpy reduces over small leading axes far
+        # faster than over a middle one, and one 3×3 product transforms every vertex
+        self._s_verts = np.ascontiguousarray(
+            self._extrude(self._s_foot, self._s_z).transpose(2, 1, 0)
+        )
         self._s_ctr = self._s_foot.mean(axis=1)
         self._s_rad = np.linalg.norm(self._s_foot - self._s_ctr[:, None], axis=2).max(
             axis=1, initial=0.0
         )
         zmid = self._s_z.mean(axis=1)
         r3 = np.sqrt(self._s_rad**2 + (0.5 * (self._s_z[:, 1] - self._s_z[:, 0])) ** 2)
-        self._s_sph = np.stack([self._s_ctr[:, 0], self._s_ctr[:, 1], zmid, r3], 1).reshape(-1, 4)
-
-    @staticmethod
-    def _frustum(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Unit normals (x|y component, z component) of the side planes, one pixel margin."""
-        tx, ty = (K[0, 2] + 1.0) / K[0, 0], (K[1, 2] + 1.0) / K[1, 1]
-        nx = np.array([-1.0, tx]) / np.hypot(1.0, tx)
-        ny = np.array([-1.0, ty]) / np.hypot(1.0, ty)
-        return nx, ny
+        self._s_sph = np.stack([self._s_ctr[:, 0], self._s_ctr[:, 1], zmid, r3]).reshape(4, -1)
 
     @staticmethod
     def _extrude(foot: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -165,43 +166,39 @@ class Rasteriser:
 
     # ------------------------------------------------------------------ per frame
     def _gather(self, ego: EgoState, actors: Actors) -> tuple[np.ndarray, ...]:
-        d = self._s_ctr - ego.xy[None]
-        near = np.flatnonzero((d**2).sum(1) < (self.max_range + self._s_rad) ** 2)
+        """Vertices ``(3, 2K, N)``, classes, instances and bounding spheres ``(4, N)`` (x, y,
+        z, radius) of the static prisms within range followed by the actors' boxes (views
+        of reused buffers: the static part is copied only when the set in range changes)."""
+        d = self._s_ctr - ego.xy
+        near = np.flatnonzero(np.einsum("ij,ij->i", d, d) < self._s_reach2)
         key = near.tobytes()
-        if key != self._near_key:  # the static set changes rarely: cache its arrays
-            self._near_key = key
-            self._near = (
-                self._s_verts[near],
-                self._s_ctr[near],
-                self._s_cls[near],
-                np.zeros(near.size, np.int64),
-                self._s_sph[near],
-            )
-        if len(actors) == 0:
-            return self._near
-        s_verts, s_ctr, s_cls, _, s_sph = self._near
-        na, ns = len(actors), near.size
+        na = len(actors)
+        if key != self._near_key or near.size + na > self._buf_verts.shape[2]:
+            self._near_key, ns = key, near.size
+            cap = ns + max(na, 16)
+            self._buf_verts = np.zeros((3, 2 * _K, cap))
+            self._buf_verts[..., :ns] = self._s_verts[..., near]
+            self._buf_cls = np.zeros(cap, np.int64)
+            self._buf_cls[:ns] = self._s_cls[near]
+            self._buf_inst = np.zeros(cap, np.int64)
+            self._buf_sph = np.zeros((4, cap))
+            self._buf_sph[:, :ns] = self._s_sph[:, near]
+            self._ns = ns
+        ns = self._ns
         n = ns + na
-        verts = np.empty((n, 2 * _K, 3))
-        verts[:ns] = s_verts
-        corners = actors.corners()  # (A, 4, 2)
-        av = verts[ns:]
-        av[:, :4, :2] = corners
-        av[:, 4:_K, :2] = corners[:, 3:4]
-        av[:, _K:, :2] = av[:, :_K, :2]
-        av[:, :_K, 2] = 0.0
-        av[:, _K:, 2] = actors.height[:, None]
-        ctr = np.concatenate([s_ctr, actors.xy])
-        cls = np.concatenate([s_cls, actors.cls])
-        inst = np.zeros(n, np.int64)
-        inst[ns:] = actors.inst
-        sph = np.empty((n, 4))
-        sph[:ns] = s_sph
-        h = 0.5 * actors.height
-        sph[ns:, :2] = actors.xy
-        sph[ns:, 2] = h
-        sph[ns:, 3] = np.sqrt(0.25 * (actors.length**2 + actors.width**2) + h * h)
-        return verts, ctr, cls, inst, sph
+        if na:
+            v = self._buf_verts[..., ns:n]
+            v[:2] = actors.corners()[:, _PAD].T  # bottom z stays 0 from the allocation
+            v[2, _K:] = actors.height
+            self._buf_cls[ns:n] = actors.cls
+            self._buf_inst[ns:n] = actors.inst
+            sph = self._buf_sph[:, ns:n]
+            sph[:2] = actors.xy.T
+            half = 0.5 * actors.height
+            sph[2] = half
+            sph[3] = np.sqrt(0.25 * (actors.length**2 + actors.width**2) + half * half)
+        verts = self._buf_verts if n == self._buf_verts.shape[2] else self._buf_verts[..., :n]
+        return verts, self._buf_cls[:n], self._buf_inst[:n], self._buf_sph[:, :n]
 
     def render(
         self, ego: EgoState, actors: Actors, *, instance: bool = False
@@ -216,7 +213,7 @@ class Rasteriser:
         Returns:
             class ids ``(n_cams, H, W)`` uint8, and with ``instance`` an int32 array alike.
         """
-        verts, ctr, cls, inst, sph = self._gather(ego, actors)
+        verts, cls, inst, sph = self._gather(ego, actors)
         cam0 = self.cameras[0]
         out = np.empty((len(self.cameras), cam0.height, cam0.width), np.uint8)
         out_i = np.zeros(out.shape, np.int32) if instance else None
@@ -229,7 +226,6 @@ class Rasteriser:
                 R,
                 c,
                 verts,
-                ctr,
                 cls,
                 inst,
                 out[k],
@@ -241,18 +237,22 @@ class Rasteriser:
     def _ground(
         self, k: int, cam: CameraSpec, R: np.ndarray, c: np.ndarray, dst: np.ndarray
     ) -> None:
+        n_sky = self._sky_rows[k]
+        dst[:n_sky] = C.SKY
+        if n_sky >= cam.height:
+            return
+        # ground plane (X, Y, 1) -> image: K [r1 r2 t]; BEV px -> ground: A; the rows below
+        # the horizon start at image row n_sky
         hw = self._K[k] @ np.stack([R[:, 0], R[:, 1], -R @ c], axis=1)
-        h = hw @ self._A
         cv2.warpPerspective(
             self.bev_raster,
-            h,
-            (cam.width, cam.height),
-            dst=dst,
+            self._shift_rows[k] @ hw @ self._A,
+            (cam.width, cam.height - n_sky),
+            dst=dst[n_sky:],
             flags=cv2.INTER_NEAREST,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=int(self.scene.background),
         )
-        dst[self._sky[k]] = C.SKY
 
     def _objects(
         self,
@@ -261,7 +261,6 @@ class Rasteriser:
         R: np.ndarray,
         c: np.ndarray,
         verts: np.ndarray,
-        ctr: np.ndarray,
         cls: np.ndarray,
         inst: np.ndarray,
         dst: np.ndarray,
@@ -271,79 +270,93 @@ class Rasteriser:
         if verts.shape[0] == 0:
             return
         Km = self._K[k]
-        fx, _cx, _fy, _cy = Km[0, 0], Km[0, 2], Km[1, 1], Km[1, 2]
-        # bounding-sphere frustum cull (near + 4 side planes as one product), then exact
-        # per-vertex work on the survivors only; objects under half a pixel are skipped
-        t = -R @ c
-        sc = sph[:, :3] @ R.T + t
-        r = sph[:, 3]
-        d = sc @ self._plane_mat[k]  # (N, 5) signed distances
-        d[:, 0] -= _NEAR
-        keep = (d >= -r[:, None]).all(axis=1) & (fx * r >= 0.5 * np.maximum(sc[:, 2], _NEAR))
-        if not keep.any():
+        n = verts.shape[2]
+        # exact frustum cull on the vertices: an object is out when all its vertices lie
+        # behind the near plane or outside one side plane (homogeneous image coordinates
+        # (u·z, v·z, z) = K [R | t] X make the side planes linear); objects whose bounding
+        # sphere is under half a pixel are skipped
+        KR = Km @ R
+        hv = KR @ verts.reshape(3, -1) + (KR @ -c)[:, None]  # (3, 2K·N)
+        side = (self._side[k].T @ hv).reshape(4, 2 * _K, n).max(axis=1).min(axis=0)
+        hv = hv.reshape(3, 2 * _K, n)
+        z = hv[2]
+        zmax = z.max(axis=0)
+        zc = R[2] @ sph[:3] - R[2] @ c  # depth of the sphere centres [m]
+        keep = (side >= 0.0) & (zmax > _NEAR)
+        keep &= (2.0 * Km[0, 0]) * sph[3] >= np.maximum(zc, _NEAR)
+        idx = np.flatnonzero(keep)
+        if idx.size == 0:
             return
-        ctr, cls, inst = ctr[keep], cls[keep], inst[keep]
-        # homogeneous image coordinates (u·z, v·z, z) in one product: K [R | t]
-        KR, Kt = Km @ R, Km @ t
-        h = verts[keep] @ KR.T + Kt  # (n, 2K, 3)
-        z = h[..., 2]
-        one = float(1 << _SHIFT)
-        whole = z.min(axis=1) > _NEAR
+        ctr, cls, inst = sph[:2, idx], cls[idx], inst[idx]
+        h = hv[..., idx]
+        whole = z[:, idx].min(axis=0) > _NEAR
         # per kept object: fixed-point image polygon (None: not drawn); ``clipped`` ones
         # are already convex hulls (near-plane or guard-band clipping computed them)
-        polys: list[np.ndarray | None] = [None] * h.shape[0]
         clipped: set[int] = set()
-        if whole.any():
-            iw = np.flatnonzero(whole)
-            q = h[iw]
-            uvf = q[..., :2] / q[..., 2:]
-            uv = (uvf * one).astype(np.int32)
+        every = bool(whole.all())
+        iw = None if every else np.flatnonzero(whole)
+        q = h if every else h[..., iw]
+        uvf = q[:2] / q[2]  # (2, 2K, m)
+        uv = (uvf * float(1 << _SHIFT)).astype(np.int32)
+        uv = np.ascontiguousarray(uv.transpose(2, 1, 0))  # (m, 2K, 2) for OpenCV
+        polys: list[np.ndarray | None]
+        if every:
+            polys = list(uv)
+        else:
+            polys = [None] * idx.size
             for i, pts in zip(iw.tolist(), uv, strict=True):
                 polys[i] = pts
-            # polygons reaching far outside the image are slow to fill: clip them exactly
-            for j in np.flatnonzero(np.abs(uvf).max(axis=(1, 2)) > self._guard[k]).tolist():
-                i = int(iw[j])
-                polys[i] = self._clip_poly(uvf[j], k)
+        # polygons reaching far outside the image are slow to fill: clip them exactly
+        far = np.abs(uvf).max(axis=(0, 1)) > self._guard[k]
+        if far.any():
+            for j in np.flatnonzero(far).tolist():
+                i = j if every else int(iw[j])
+                polys[i] = self._clip_poly(uvf[:, :, j].T, k)
                 clipped.add(i)
-        ip = np.flatnonzero(~whole & (z.max(axis=1) > _NEAR))
-        if ip.size:
-            # exact cull of near-plane-straddling objects: all vertices outside one side plane
-            w, hh = cam.width, cam.height
-            q = h[ip]
-            u, v, zz = q[..., 0], q[..., 1], q[..., 2]
-            out = (
-                (u < -1.0 * zz).all(1)
-                | (u > (w + 1.0) * zz).all(1)
-                | (v < -1.0 * zz).all(1)
-                | (v > (hh + 1.0) * zz).all(1)
-            )
+        if not every:
+            # near-plane-straddling objects: clip in camera coordinates, then project
             kinv = self._Kinv[k]
-            for i in ip[~out].tolist():
-                p = self._clip_near(h[i] @ kinv.T)
+            for i in np.flatnonzero(~whole).tolist():
+                p = self._clip_near((kinv @ h[:, :, i]).T)
                 if p.shape[0] < 3:
                     continue
                 uvz = p @ Km.T
                 polys[i] = self._clip_poly(uvz[:, :2] / uvz[:, 2:], k)
                 clipped.add(i)
-        # far → near, one convex fill per object. (One fillPoly call for several polygons
-        # would be fewer calls, but OpenCV fills overlapping polygons of one call even-odd:
-        # where two same-class objects overlap, the overlap would be left unpainted.)
-        dist = ((ctr - c[None, :2]) ** 2).sum(1)
+        self._paint(polys, clipped, ctr, c, cls, inst, dst, dst_i)
+
+    @staticmethod
+    def _paint(
+        polys: list[np.ndarray | None],
+        clipped: set[int],
+        ctr: np.ndarray,
+        c: np.ndarray,
+        cls: np.ndarray,
+        inst: np.ndarray,
+        dst: np.ndarray,
+        dst_i: np.ndarray | None,
+    ) -> None:
+        """Fill the polygons far → near (``ctr``: ``(2, n)`` footprint centres [m], ``c``:
+        camera centre [m]), one convex fill per object. (One fillPoly call for several
+        polygons would be fewer calls, but OpenCV fills the polygons of one call even-odd:
+        where two same-class objects overlapped, the overlap stayed unpainted.)"""
+        dist = ((ctr - c[:2, None]) ** 2).sum(axis=0)
+        order = np.argsort(-dist, kind="stable").tolist()
         cls_l = cls.tolist()
-        hull, fill = cv2.convexHull, cv2.fillConvexPoly
+        hull, fill, line = cv2.convexHull, cv2.fillConvexPoly, cv2.LINE_8
         if dst_i is None:
-            for j in np.argsort(-dist, kind="stable").tolist():
+            for j in order:
                 pts = polys[j]
                 if pts is not None:
-                    fill(dst, pts if j in clipped else hull(pts), cls_l[j], cv2.LINE_8, _SHIFT)
+                    fill(dst, pts if j in clipped else hull(pts), cls_l[j], line, _SHIFT)
             return
         inst_l = inst.tolist()
-        for j in np.argsort(-dist, kind="stable").tolist():
+        for j in order:
             pts = polys[j]
             if pts is not None:
                 pts = pts if j in clipped else hull(pts)
-                fill(dst, pts, cls_l[j], cv2.LINE_8, _SHIFT)
-                fill(dst_i, pts, inst_l[j], cv2.LINE_8, _SHIFT)
+                fill(dst, pts, cls_l[j], line, _SHIFT)
+                fill(dst_i, pts, inst_l[j], line, _SHIFT)
 
     def _clip_poly(self, uv: np.ndarray, k: int) -> np.ndarray | None:
         """Convex hull of image points clipped to a guard band around camera ``k``'s image

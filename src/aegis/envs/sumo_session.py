@@ -19,6 +19,9 @@ log = logging.getLogger(__name__)
 _VEH_VARS = (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED)
 _EGO_VARS = (*_VEH_VARS, libsumo.VAR_DISTANCE)
 
+#: SUMO's default speed-factor distribution for cars: normc(1, 0.1, 0.2, 2)
+_SPEED_FACTOR = (1.0, 0.1, 0.2, 2.0)
+
 #: vType id → (semantic class, height [m]).
 TYPE_INFO: dict[str, tuple[int, float]] = {
     "ego": (C.CAR, 1.5),
@@ -75,6 +78,8 @@ class SumoSession:
         self._scripted_speed: dict[str, float] = {}
         self._next_inst = 1
         self.time = 0.0
+        self._routes: dict[tuple[str, ...], str] = {}
+        self.rng = np.random.default_rng(0)
 
     def _args(self, seed: int) -> list[str]:
         return [
@@ -102,10 +107,31 @@ class SumoSession:
             "0",
             "--default.action-step-length",
             str(self.step_length),
+            # SUMO draws nothing at random (its generator is not reset between episodes):
+            # speed factors come from ``rng``, pedestrians do not dawdle
+            "--default.speeddev",
+            "0",
+            "--pedestrian.striping.dawdling",
+            "0",
         ]
 
     def reset(self, seed: int) -> None:
-        """(Re)load the simulation at time 0 with ``seed``."""
+        """Start an episode: an empty road network, episode time 0; ``seed`` seeds :attr:`rng`.
+
+        The first call starts SUMO. After an episode without pedestrians, later calls remove
+        every vehicle (waiting ones included) and step once — ~0.3 ms here against ~5 ms
+        for ``simulation.load``, which re-reads the network; SUMO's clock keeps running
+        (:attr:`time` is the episode's). Trajectories are identical to reloading (checked
+        on every scenario). After an episode with pedestrians the simulation is reloaded:
+        a pedestrian removed mid-crossing left a DOS2 bus waiting at that crossing forever.
+        ``simulation.loadState`` of an empty state saved at 0 s is not used either: SUMO
+        1.28 keeps per-edge insertion bookkeeping keyed by simulation time across it, so
+        vehicles waiting for insertion in one episode blocked insertions at the same times
+        in the next. SUMO draws nothing at random here (``--default.speeddev 0``, no
+        pedestrian dawdling): what varies with ``seed`` — actor speed factors, everything
+        the scenario places — comes from :attr:`rng`, so an episode does not depend on the
+        ones before it.
+        """
         active = SumoSession._active
         if active is not None and active is not self:
             raise RuntimeError(
@@ -113,11 +139,19 @@ class SumoSession:
                 "close() that env first, or run each env in its own process (ParallelEnv)"
             )
         if not self._started:
-            libsumo.start(["sumo", *self._args(seed)])
+            libsumo.start(["sumo", *self._args(0)])
             self._started = True
             SumoSession._active = self
+            self._routes.clear()
+        elif any(info.person for info in self._info.values()):
+            libsumo.load(self._args(0))
+            self._routes.clear()
         else:
-            libsumo.load(self._args(seed))
+            for vid in libsumo.vehicle.getLoadedIDList():
+                libsumo.vehicle.unsubscribe(vid)
+                libsumo.vehicle.remove(vid)
+            libsumo.simulationStep()
+        self.rng = np.random.default_rng(seed)
         self._info.clear()
         self._scripted_speed.clear()
         self._next_inst = 1
@@ -151,8 +185,10 @@ class SumoSession:
         speed_mode: int | None = None,
     ) -> None:
         """Insert a vehicle now on ``route`` (edge ids) at ``lane``/``pos`` [m], ``speed`` [m/s]."""
-        rid = f"r_{vid}"
-        libsumo.route.add(rid, route)
+        rid = self._routes.get(tuple(route))
+        if rid is None:  # SUMO keeps routes for the whole simulation: one id per edge list
+            rid = self._routes[tuple(route)] = f"r{len(self._routes)}"
+            libsumo.route.add(rid, route)
         libsumo.vehicle.add(
             vid,
             rid,
@@ -163,6 +199,10 @@ class SumoSession:
             departSpeed=f"{max(speed, 0.0):.3f}",
         )
         libsumo.vehicle.setLaneChangeMode(vid, 0)
+        if vid != "ego":
+            mean, dev, lo, hi = _SPEED_FACTOR
+            f = float(np.clip(self.rng.normal(mean, dev), lo, hi))
+            libsumo.vehicle.setSpeedFactor(vid, f)
         if speed_mode is not None:
             libsumo.vehicle.setSpeedMode(vid, speed_mode)
         libsumo.vehicle.subscribe(vid, _EGO_VARS if vid == "ego" else _VEH_VARS)
