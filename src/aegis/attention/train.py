@@ -8,6 +8,10 @@ validation checkpoint is written atomically with its metadata (and a model card)
 *Distillation* (``--teacher FILE --distill λ``): a narrower student learns from
 ``(1 − λ)·BCE(student, gaze map) + λ·BCE(student, teacher map)`` — the frozen teacher (e.g.
 the paper's width-24 network trained by this command) supplies dense soft targets.
+``--distill-kl μ`` adds μ·KL(teacher ‖ student) between the two maps normalised to spatial
+distributions — the quantity the saliency metrics (KL, SIM, CC) compare, which a per-pixel BCE
+weights weakly where both maps are small. ``--lr-schedule cosine`` decays the learning rate to
+zero over the planned epochs (per batch).
 """
 
 from __future__ import annotations
@@ -60,6 +64,16 @@ def val_loss(model: AttentionUNet, data, idx: torch.Tensor, bs: int = 64) -> flo
     return tot / max(n, 1)
 
 
+def spatial_kl(student_logits: torch.Tensor, teacher_map: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of KL(teacher ‖ student) [nats] between ``(B, H, W)`` maps, each
+    normalised to sum to one over its pixels (student: sigmoid of its logits)."""
+    log_s = F.logsigmoid(student_logits).flatten(1)
+    log_s = log_s - torch.logsumexp(log_s, dim=1, keepdim=True)
+    t = teacher_map.flatten(1)
+    t = t / t.sum(1, keepdim=True).clamp_min(1e-12)
+    return (t * (torch.log(t.clamp_min(1e-12)) - log_s)).sum(1).mean()
+
+
 def train(
     data_dir: Path,
     out: Path,
@@ -74,9 +88,15 @@ def train(
     val_frames: int,
     teacher: Path | None = None,
     distill: float = 0.5,
+    distill_kl: float = 0.0,
+    lr_schedule: str = "constant",
 ) -> dict:
     if not 0.0 <= distill <= 1.0:
         raise ValueError(f"distill must be in [0, 1], got {distill!r}")
+    if distill_kl < 0.0:
+        raise ValueError(f"distill_kl must be >= 0, got {distill_kl!r}")
+    if lr_schedule not in ("constant", "cosine"):
+        raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {lr_schedule!r}")
     torch.manual_seed(seed)
     teacher_net = load_human_attention(teacher) if teacher is not None else None
     data = load_dataset(data_dir)
@@ -90,6 +110,12 @@ def train(
     va = va[torch.randperm(va.numel(), generator=g)[:val_frames]]
     model = AttentionUNet(width=width)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
+    n_batches = epochs * -(-min(frames_per_epoch, tr.numel()) // batch_size)
+    sched = (
+        torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=n_batches)
+        if lr_schedule == "cosine"
+        else None
+    )
     best, best_epoch, history = float("inf"), -1, []
     t0 = time.perf_counter()
     for epoch in range(epochs):
@@ -105,9 +131,13 @@ def train(
                 loss = (1.0 - distill) * loss + distill * F.binary_cross_entropy_with_logits(
                     logits, soft
                 )
+                if distill_kl > 0.0:
+                    loss = loss + distill_kl * spatial_kl(logits, soft)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if sched is not None:
+                sched.step()
             run += float(loss.detach()) * x.shape[0]
         v = val_loss(model, data, va)
         history.append({"epoch": epoch, "train_bce": run / order.numel(), "val_bce": v})
@@ -116,7 +146,7 @@ def train(
             best, best_epoch = v, epoch
             meta = {"val_bce": v, "epoch": epoch, "width": width}
             if teacher is not None:
-                meta.update(teacher=str(teacher), distill=distill)
+                meta.update(teacher=str(teacher), distill=distill, distill_kl=distill_kl)
             save_model(model, out, meta)
         elif epoch - best_epoch >= patience:
             log.info("early stop at epoch %d (best %d)", epoch, best_epoch)
@@ -130,6 +160,8 @@ def train(
         "width": width,
         "teacher": None if teacher is None else str(teacher),
         "distill": distill if teacher is not None else 0.0,
+        "distill_kl": distill_kl if teacher is not None else 0.0,
+        "lr_schedule": lr_schedule,
     }
 
 
@@ -148,6 +180,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--teacher", type=Path, default=None, help="weights of a teacher network")
     p.add_argument("--distill", type=float, default=0.5, help="weight of the teacher term")
+    p.add_argument(
+        "--distill-kl", type=float, default=0.0, help="weight of KL(teacher || student) maps"
+    )
+    p.add_argument("--lr-schedule", choices=["constant", "cosine"], default="constant")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     torch.set_num_threads(args.threads)
@@ -164,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         val_frames=args.val_frames,
         teacher=args.teacher,
         distill=args.distill,
+        distill_kl=args.distill_kl,
+        lr_schedule=args.lr_schedule,
     )
     res["command"] = "python -m aegis.attention.train " + shlex.join(sys.argv[1:])
     (args.out.parent / f"{args.out.stem}.train.json").write_text(json.dumps(res, indent=1))

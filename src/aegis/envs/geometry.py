@@ -95,6 +95,11 @@ class Path:
         object.__setattr__(self, "cumlen", np.concatenate([[0.0], np.cumsum(np.sqrt(seg_len2))]))
         object.__setattr__(self, "_cum_list", self.cumlen.tolist())
         object.__setattr__(self, "_headings", np.arctan2(ab[:, 1], ab[:, 0]).tolist())
+        # complex form for the vectorised projection: segment starts, directions, and
+        # conj(direction) / |direction|² (so the projection parameter is one product)
+        object.__setattr__(self, "_ca", a[:, 0] + 1j * a[:, 1])
+        object.__setattr__(self, "_cab", ab[:, 0] + 1j * ab[:, 1])
+        object.__setattr__(self, "_cabn", (ab[:, 0] - 1j * ab[:, 1]) / seg_len2)
 
     @property
     def length(self) -> float:
@@ -103,7 +108,18 @@ class Path:
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        return self._project(xy, self._a, self._ab, self._len2, self.cumlen[:-1], self._seg)
+        w = (xy[:, 0] + 1j * xy[:, 1])[:, None] - self._ca  # (P, S) offsets from starts
+        t = (w * self._cabn).real
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, 1.0, out=t)
+        e = w - t * self._cab  # offsets from the nearest point of each segment
+        dist = np.abs(e)
+        k = dist.argmin(axis=1)
+        r = np.arange(xy.shape[0])
+        s = self.cumlen[k] + t[r, k] * self._seg[k]
+        # left of the direction when Im(conj(direction) · offset) > 0
+        cross = (self._cab[k].conj() * w[r, k]).imag
+        return s, np.copysign(dist[r, k], cross)
 
     def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
         """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``
@@ -128,19 +144,6 @@ class Path:
                     best, best_s = d2, cl[j] + t * self._seg[j]
                 j += step
         return float(best_s)
-
-    @staticmethod
-    def _project(xy, a, ab, len2, s0, seg) -> tuple[np.ndarray, np.ndarray]:
-        ap = xy[:, None, :] - a[None]  # (P, S, 2)
-        t = np.clip((ap[..., 0] * ab[:, 0] + ap[..., 1] * ab[:, 1]) / len2, 0.0, 1.0)
-        ex = ap[..., 0] - t * ab[:, 0]
-        ey = ap[..., 1] - t * ab[:, 1]
-        k = (ex * ex + ey * ey).argmin(axis=1)
-        idx = np.arange(xy.shape[0])
-        s = s0[k] + t[idx, k] * seg[k]
-        cross = ab[k, 0] * ap[idx, k, 1] - ab[k, 1] * ap[idx, k, 0]
-        d = np.copysign(np.hypot(ex[idx, k], ey[idx, k]), cross)
-        return s, d
 
     def point_at(self, s: float | np.ndarray) -> np.ndarray:
         """Point(s) at arc length ``s`` [m] (clamped to the path)."""

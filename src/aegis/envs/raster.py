@@ -18,31 +18,29 @@ from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec
 from aegis.envs.world import Actors, EgoState, StaticScene
 
-_K = 8  # footprint vertices per prism after padding
+_MAX_K = 8  # most footprint vertices of a prism
 _SHIFT = 4  # sub-pixel bits for cv2 polygon filling
 _NEAR = 0.05  # near plane [m]
 
 
-def _pad_footprint(fp: np.ndarray) -> np.ndarray:
+def _pad_footprint(fp: np.ndarray, k: int) -> np.ndarray:
+    """Repeat the last vertex of a footprint up to ``k`` vertices (same polygon)."""
     fp = np.asarray(fp, dtype=np.float64)
-    if fp.ndim != 2 or fp.shape[1] != 2 or not 3 <= fp.shape[0] <= _K:
-        raise ValueError(f"prism footprint must be (3..{_K}, 2), got shape {fp.shape!r}")
-    if fp.shape[0] < _K:
-        fp = np.concatenate([fp, np.repeat(fp[-1:], _K - fp.shape[0], axis=0)])
+    if fp.ndim != 2 or fp.shape[1] != 2 or not 3 <= fp.shape[0] <= _MAX_K:
+        raise ValueError(f"prism footprint must be (3..{_MAX_K}, 2), got shape {fp.shape!r}")
+    if fp.shape[0] < k:
+        fp = np.concatenate([fp, np.repeat(fp[-1:], k - fp.shape[0], axis=0)])
     return fp
 
 
-def _edge_index() -> tuple[np.ndarray, np.ndarray]:
-    i = np.arange(_K)
-    bottom = np.stack([i, (i + 1) % _K], axis=1)
-    top = bottom + _K
-    vert = np.stack([i, i + _K], axis=1)
+def _edge_index(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex pairs of a prism's ``3k`` edges (bottom ring, top ring, verticals)."""
+    i = np.arange(k)
+    bottom = np.stack([i, (i + 1) % k], axis=1)
+    top = bottom + k
+    vert = np.stack([i, i + k], axis=1)
     e = np.concatenate([bottom, top, vert])
     return e[:, 0], e[:, 1]
-
-
-_E0, _E1 = _edge_index()
-_PAD = np.array([0, 1, 2, 3, 3, 3, 3, 3] * 2)  # box corners → a padded prism's 2K vertices
 
 
 class Rasteriser:
@@ -77,6 +75,10 @@ class Rasteriser:
         self.cameras = list(cameras)
         self.max_range = float(max_range)
         self.res = float(bev_resolution)
+        # vertices per footprint after padding: boxes have 4, the town's prisms up to 8
+        self._k = max([4] + [len(pr.footprint) for pr in scene.prisms])
+        self._e0, self._e1 = _edge_index(self._k)
+        self._pad = np.array([0, 1, 2, 3] + [3] * (self._k - 4))  # box corners → k vertices
         self._build_ground()
         self._build_prisms()
         self._sky = [c.sky_mask() for c in self.cameras]
@@ -90,7 +92,7 @@ class Rasteriser:
             for n in self._sky_rows
         ]
         self._near_key: bytes | None = None
-        self._buf_verts = np.zeros((3, 2 * _K, 0))
+        self._buf_verts = np.zeros((3, 2 * self._k, 0))
         self._s_reach2 = (self.max_range + self._s_rad) ** 2
         self._K = [c.intrinsics for c in self.cameras]
         self._Kinv = [np.linalg.inv(K) for K in self._K]
@@ -137,7 +139,8 @@ class Rasteriser:
 
     def _build_prisms(self) -> None:
         prisms = self.scene.prisms
-        self._s_foot = np.array([_pad_footprint(p.footprint) for p in prisms]).reshape(-1, _K, 2)
+        self._s_foot = np.array([_pad_footprint(p.footprint, self._k) for p in prisms])
+        self._s_foot = self._s_foot.reshape(-1, self._k, 2)
         self._s_z = np.array([[p.z0, p.z1] for p in prisms], dtype=np.float64).reshape(-1, 2)
         self._s_cls = np.array([p.cls for p in prisms], dtype=np.int64)
         # (coordinate, vertex, object) layout: numpy reduces over small leading axes far
@@ -145,7 +148,10 @@ class Rasteriser:
         self._s_verts = np.ascontiguousarray(
             self._extrude(self._s_foot, self._s_z).transpose(2, 1, 0)
         )
-        self._s_ctr = self._s_foot.mean(axis=1)
+        # centroid of the footprint's own vertices (the padding repeats one of them)
+        self._s_ctr = np.array(
+            [np.asarray(p.footprint, dtype=np.float64).mean(axis=0) for p in prisms]
+        ).reshape(-1, 2)
         self._s_rad = np.linalg.norm(self._s_foot - self._s_ctr[:, None], axis=2).max(
             axis=1, initial=0.0
         )
@@ -156,12 +162,12 @@ class Rasteriser:
     @staticmethod
     def _extrude(foot: np.ndarray, z: np.ndarray) -> np.ndarray:
         """``(N, K, 2)`` footprints and ``(N, 2)`` heights → ``(N, 2K, 3)`` vertices."""
-        n = foot.shape[0]
-        out = np.empty((n, 2 * _K, 3))
-        out[:, :_K, :2] = foot
-        out[:, _K:, :2] = foot
-        out[:, :_K, 2] = z[:, :1]
-        out[:, _K:, 2] = z[:, 1:]
+        n, k = foot.shape[:2]
+        out = np.empty((n, 2 * k, 3))
+        out[:, :k, :2] = foot
+        out[:, k:, :2] = foot
+        out[:, :k, 2] = z[:, :1]
+        out[:, k:, 2] = z[:, 1:]
         return out
 
     # ------------------------------------------------------------------ per frame
@@ -170,13 +176,13 @@ class Rasteriser:
         z, radius) of the static prisms within range followed by the actors' boxes (views
         of reused buffers: the static part is copied only when the set in range changes)."""
         d = self._s_ctr - ego.xy
-        near = np.flatnonzero(np.einsum("ij,ij->i", d, d) < self._s_reach2)
+        near = ((d * d).sum(axis=1) < self._s_reach2).nonzero()[0]
         key = near.tobytes()
         na = len(actors)
         if key != self._near_key or near.size + na > self._buf_verts.shape[2]:
             self._near_key, ns = key, near.size
             cap = ns + max(na, 16)
-            self._buf_verts = np.zeros((3, 2 * _K, cap))
+            self._buf_verts = np.zeros((3, 2 * self._k, cap))
             self._buf_verts[..., :ns] = self._s_verts[..., near]
             self._buf_cls = np.zeros(cap, np.int64)
             self._buf_cls[:ns] = self._s_cls[near]
@@ -188,8 +194,10 @@ class Rasteriser:
         n = ns + na
         if na:
             v = self._buf_verts[..., ns:n]
-            v[:2] = actors.corners()[:, _PAD].T  # bottom z stays 0 from the allocation
-            v[2, _K:] = actors.height
+            foot = actors.corners()[:, self._pad].T  # (2, k, A)
+            v[:2, : self._k] = foot  # bottom z stays 0 from the allocation
+            v[:2, self._k :] = foot
+            v[2, self._k :] = actors.height
             self._buf_cls[ns:n] = actors.cls
             self._buf_inst[ns:n] = actors.inst
             sph = self._buf_sph[:, ns:n]
@@ -243,7 +251,9 @@ class Rasteriser:
             return
         # ground plane (X, Y, 1) -> image: K [r1 r2 t]; BEV px -> ground: A; the rows below
         # the horizon start at image row n_sky
-        hw = self._K[k] @ np.stack([R[:, 0], R[:, 1], -R @ c], axis=1)
+        rt = R.copy()
+        rt[:, 2] = -(R @ c)
+        hw = self._K[k] @ rt
         cv2.warpPerspective(
             self.bev_raster,
             self._shift_rows[k] @ hw @ self._A,
@@ -277,14 +287,14 @@ class Rasteriser:
         # sphere is under half a pixel are skipped
         KR = Km @ R
         hv = KR @ verts.reshape(3, -1) + (KR @ -c)[:, None]  # (3, 2K·N)
-        side = (self._side[k].T @ hv).reshape(4, 2 * _K, n).max(axis=1).min(axis=0)
-        hv = hv.reshape(3, 2 * _K, n)
+        side = (self._side[k].T @ hv).reshape(4, 2 * self._k, n).max(axis=1).min(axis=0)
+        hv = hv.reshape(3, 2 * self._k, n)
         z = hv[2]
         zmax = z.max(axis=0)
         zc = R[2] @ sph[:3] - R[2] @ c  # depth of the sphere centres [m]
         keep = (side >= 0.0) & (zmax > _NEAR)
         keep &= (2.0 * Km[0, 0]) * sph[3] >= np.maximum(zc, _NEAR)
-        idx = np.flatnonzero(keep)
+        idx = keep.nonzero()[0]
         if idx.size == 0:
             return
         ctr, cls, inst = sph[:2, idx], cls[idx], inst[idx]
@@ -294,7 +304,7 @@ class Rasteriser:
         # are already convex hulls (near-plane or guard-band clipping computed them)
         clipped: set[int] = set()
         every = bool(whole.all())
-        iw = None if every else np.flatnonzero(whole)
+        iw = None if every else whole.nonzero()[0]
         q = h if every else h[..., iw]
         uvf = q[:2] / q[2]  # (2, 2K, m)
         uv = (uvf * float(1 << _SHIFT)).astype(np.int32)
@@ -307,16 +317,16 @@ class Rasteriser:
             for i, pts in zip(iw.tolist(), uv, strict=True):
                 polys[i] = pts
         # polygons reaching far outside the image are slow to fill: clip them exactly
-        far = np.abs(uvf).max(axis=(0, 1)) > self._guard[k]
-        if far.any():
-            for j in np.flatnonzero(far).tolist():
+        far = (np.abs(uvf).max(axis=(0, 1)) > self._guard[k]).nonzero()[0]
+        if far.size:
+            for j in far.tolist():
                 i = j if every else int(iw[j])
                 polys[i] = self._clip_poly(uvf[:, :, j].T, k)
                 clipped.add(i)
         if not every:
             # near-plane-straddling objects: clip in camera coordinates, then project
             kinv = self._Kinv[k]
-            for i in np.flatnonzero(~whole).tolist():
+            for i in (~whole).nonzero()[0].tolist():
                 p = self._clip_near((kinv @ h[:, :, i]).T)
                 if p.shape[0] < 3:
                     continue
@@ -341,7 +351,7 @@ class Rasteriser:
         polygons would be fewer calls, but OpenCV fills the polygons of one call even-odd:
         where two same-class objects overlapped, the overlap stayed unpainted.)"""
         dist = ((ctr - c[:2, None]) ** 2).sum(axis=0)
-        order = np.argsort(-dist, kind="stable").tolist()
+        order = (-dist).argsort(kind="stable").tolist()
         cls_l = cls.tolist()
         hull, fill, line = cv2.convexHull, cv2.fillConvexPoly, cv2.LINE_8
         if dst_i is None:
@@ -369,11 +379,10 @@ class Rasteriser:
             return None
         return (clipped.reshape(-1, 2) * (1 << _SHIFT)).astype(np.int32)
 
-    @staticmethod
-    def _clip_near(p: np.ndarray) -> np.ndarray:
+    def _clip_near(self, p: np.ndarray) -> np.ndarray:
         """Camera-frame vertices of a prism in front of the near plane plus its edges' crossings."""
         front = p[:, 2] > _NEAR
-        a, b = p[_E0], p[_E1]
+        a, b = p[self._e0], p[self._e1]
         za, zb = a[:, 2], b[:, 2]
         cross = (za - _NEAR) * (zb - _NEAR) < 0
         t = (_NEAR - za[cross]) / (zb[cross] - za[cross])
