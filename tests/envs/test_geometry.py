@@ -50,3 +50,26 @@ def test_polyline_intersection():
         )
         is None
     )
+
+
+def test_boxes_overlap_agrees_with_opencv_polygon_intersection():
+    import cv2
+
+    rng = np.random.default_rng(0)
+    ego = box_corners(np.zeros((1, 2)), np.array([0.3]), np.array([4.5]), np.array([1.8]))[0]
+    others = box_corners(
+        rng.uniform(-5, 5, (300, 2)),
+        rng.uniform(-np.pi, np.pi, 300),
+        rng.uniform(0.5, 10.0, 300),
+        rng.uniform(0.5, 2.5, 300),
+    )
+    got = boxes_overlap(ego, others)
+    ref = [
+        cv2.intersectConvexConvex(ego.astype(np.float32), o.astype(np.float32))[0] > 1e-6
+        for o in others
+    ]
+    assert 50 < got.sum() < 250  # both outcomes occur
+    assert (got == np.array(ref)).mean() > 0.99  # float32 contact cases may differ
+    # corners: centre ± half extents along and across the heading, counter-clockwise
+    c = box_corners(np.array([[1.0, 2.0]]), np.array([np.pi / 2]), np.array([4.0]), [2.0])[0]
+    np.testing.assert_allclose(c, [[2.0, 4.0], [2.0, 0.0], [0.0, 0.0], [0.0, 4.0]], atol=1e-12)

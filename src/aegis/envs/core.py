@@ -16,7 +16,7 @@ import numpy as np
 
 from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec, rig
-from aegis.envs.geometry import box_corners, boxes_overlap
+from aegis.envs.geometry import boxes_overlap
 from aegis.envs.raster import Rasteriser
 from aegis.envs.scenarios.base import Scenario
 from aegis.envs.sumo_scene import scene_for
@@ -170,11 +170,13 @@ class DrivingCore:
     def _read_world(self) -> None:
         res = self.sim.ego_state()
         yaw = sumo_yaw(res[libsumo.VAR_ANGLE])
-        front = np.asarray(res[libsumo.VAR_POSITION], dtype=np.float64)
+        fx, fy = res[libsumo.VAR_POSITION]
         length, width = 4.5, 1.8
-        xy = front - 0.5 * length * np.array([math.cos(yaw), math.sin(yaw)])
+        xy = np.array((fx - 0.5 * length * math.cos(yaw), fy - 0.5 * length * math.sin(yaw)))
         ego = EgoState(xy, yaw, float(res[libsumo.VAR_SPEED]), length, width)
-        actors = Actors.concat([self.sim.actors(), self.static])
+        actors = self.sim.actors()
+        if len(self.static):
+            actors = Actors.concat([actors, self.static])
         self.world = WorldSnapshot(self.sim.time, ego, actors)
         self._travelled = float(res[libsumo.VAR_DISTANCE])
         if self.steps == 0:
@@ -195,25 +197,31 @@ class DrivingCore:
             ]
         )
 
-    def _path_gap(self) -> tuple[float, float]:
-        """(bumper gap [m], closing speed [m/s]) to the nearest actor in the ego's path."""
+    def _path_gap(self, d2: np.ndarray) -> tuple[float, float]:
+        """(bumper gap [m], closing speed [m/s]) to the nearest actor in the ego's path;
+        ``d2``: squared centre distances of the actors to the ego [m²]."""
         a, ego = self.world.actors, self.world.ego
         self.lead_index = None
         if not len(a):
             return DISTANCE_MAX, 0.0
         path = self.scenario.path
-        cand = np.flatnonzero(((a.xy - ego.xy) ** 2).sum(1) < DISTANCE_MAX**2)
-        if cand.size == 0:
+        near = d2 < DISTANCE_MAX**2
+        cand = None if near.all() else near.nonzero()[0]
+        if cand is not None and cand.size == 0:
             return DISTANCE_MAX, 0.0
-        s, d = path.project(a.xy[cand])
+        xy, wid, lng = (
+            (a.xy, a.width, a.length)
+            if cand is None
+            else (a.xy[cand], a.width[cand], a.length[cand])
+        )
+        s, d = path.project(xy)
         ahead = s - self._s_ego
-        lateral = 0.5 * (ego.width + a.width[cand]) + 0.3
-        inpath = (np.abs(d) < lateral) & (ahead > 0) & (ahead < DISTANCE_MAX)
+        inpath = (np.abs(d) < 0.5 * (ego.width + wid) + 0.3) & (np.abs(ahead - 50.0) < 50.0)
         if not inpath.any():
             return DISTANCE_MAX, 0.0
-        gaps = np.where(inpath, ahead - 0.5 * (ego.length + a.length[cand]), np.inf)
-        k = int(np.argmin(gaps))
-        j = int(cand[k])
+        gaps = np.where(inpath, ahead - 0.5 * (ego.length + lng), np.inf)
+        k = int(gaps.argmin())
+        j = k if cand is None else int(cand[k])
         self.lead_index = j
         v_front = a.speed[j] * math.cos(a.yaw[j] - path.heading_at(float(s[k])))
         return float(max(gaps[k], 0.0)), float(ego.speed - v_front)
@@ -221,15 +229,19 @@ class DrivingCore:
     def _measure(self, *, collided: bool) -> StepInfo:
         ego, a = self.world.ego, self.world.actors
         hit = bool(collided)
-        if len(a) and not hit:
+        d2 = None
+        if len(a):
+            dxy = a.xy - ego.xy
+            d2 = (dxy * dxy).sum(axis=1)
+        if d2 is not None and not hit:
             # broad phase on bounding circles, then the separating-axis test
             r = 0.5 * np.hypot(a.length, a.width) + 0.5 * math.hypot(ego.length, ego.width)
-            near = ((a.xy - ego.xy) ** 2).sum(1) < r**2
-            if near.any():
-                corners = box_corners(a.xy[near], a.yaw[near], a.length[near], a.width[near])
+            near = (d2 < r * r).nonzero()[0]
+            if near.size:
+                corners = a.corners()[near]
                 hit = bool(boxes_overlap(self.ego_box(), corners).any())
-        gap, closing = self._path_gap()
-        ttc = TTC_MAX if closing <= 1e-6 else float(np.clip(gap / closing, 0.0, TTC_MAX))
+        gap, closing = self._path_gap(d2)
+        ttc = TTC_MAX if closing <= 1e-6 else min(max(gap / closing, 0.0), TTC_MAX)
         travelled = self._travelled - self._odo0
         gd = self.cfg["goal_distance"]
         goal = (not hit) and (

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_SF = np.array([1.0, -1.0, -1.0, 1.0])
-_SL = np.array([-1.0, -1.0, 1.0, 1.0])
+_SF = np.array([1.0, -1.0, -1.0, 1.0])  # corner offsets along the heading (front +)
+_SL = np.array([-1.0, -1.0, 1.0, 1.0])  # and across it (left +)
 
 
 def box_corners(
@@ -29,26 +29,17 @@ def box_corners(
     Returns:
         ``(N, 4, 2)`` corner coordinates [m].
     """
-    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    c, s = np.cos(yaw), np.sin(yaw)
-    hl, hw = 0.5 * np.asarray(length), 0.5 * np.asarray(width)
-    f = hl[:, None] * _SF  # along the heading
-    lft = hw[:, None] * _SL  # across
-    out = np.empty((xy.shape[0], 4, 2))
-    out[..., 0] = xy[:, :1] + c[:, None] * f - s[:, None] * lft
-    out[..., 1] = xy[:, 1:] + s[:, None] * f + c[:, None] * lft
-    return out
-
-
-def _project(poly: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # poly (N, V, 2), axes (N, A, 2) -> min/max (N, A)
-    proj = np.einsum("nvd,nad->nav", poly, axes)
-    return proj.min(axis=-1), proj.max(axis=-1)
+    # complex form: centre + e^{i·yaw} · (along + i·across), viewed back as (x, y) pairs
+    z = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2).view(np.complex128)
+    offs = (0.5 * np.asarray(length))[:, None] * _SF + (0.5j * np.asarray(width))[:, None] * _SL
+    c = z + np.exp(1j * np.asarray(yaw))[:, None] * offs
+    return c.view(np.float64).reshape(-1, 4, 2)
 
 
 def _edge_normals(poly: np.ndarray) -> np.ndarray:
-    edges = np.roll(poly, -1, axis=1) - poly
-    return np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    """Normals ``(..., 2, 2)`` of a quad's first two edges (a box's two axes)."""
+    e = poly[..., 1:3, :] - poly[..., 0:2, :]
+    return np.stack([-e[..., 1], e[..., 0]], axis=-1)
 
 
 def boxes_overlap(box: np.ndarray, others: np.ndarray) -> np.ndarray:
@@ -65,11 +56,13 @@ def boxes_overlap(box: np.ndarray, others: np.ndarray) -> np.ndarray:
     n = others.shape[0]
     if n == 0:
         return np.zeros(0, dtype=bool)
-    ref = np.broadcast_to(box[None], (n, 4, 2))
-    axes = np.concatenate([_edge_normals(ref)[:, :2], _edge_normals(others)[:, :2]], axis=1)
-    amin, amax = _project(ref, axes)
-    bmin, bmax = _project(others, axes)
-    separated = (amax < bmin) | (bmax < amin)
+    # axes (N, 4, 2): the reference box's two edge normals, then each other box's two
+    axes = np.concatenate(
+        [np.broadcast_to(_edge_normals(box), (n, 2, 2)), _edge_normals(others)], axis=1
+    )
+    pa = axes @ box.T  # (N, 4 axes, 4 corners)
+    pb = axes @ others.transpose(0, 2, 1)
+    separated = (pa.max(axis=2) < pb.min(axis=2)) | (pb.max(axis=2) < pa.min(axis=2))
     return ~separated.any(axis=1)
 
 
@@ -95,6 +88,8 @@ class Path:
         object.__setattr__(self, "cumlen", np.concatenate([[0.0], np.cumsum(np.sqrt(seg_len2))]))
         object.__setattr__(self, "_cum_list", self.cumlen.tolist())
         object.__setattr__(self, "_headings", np.arctan2(ab[:, 1], ab[:, 0]).tolist())
+        for name in ("_a", "_ab", "_len2", "_seg"):  # lists for the scalar search
+            object.__setattr__(self, f"{name}_list", getattr(self, name).tolist())
         # complex form for the vectorised projection: segment starts, directions, and
         # conj(direction) / |direction|² (so the projection parameter is one product)
         object.__setattr__(self, "_ca", a[:, 0] + 1j * a[:, 1])
@@ -123,27 +118,27 @@ class Path:
 
     def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
         """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``
-        (pure Python: for one point this beats the vectorised search)."""
-        cl = self.cumlen
-        k0 = int(np.searchsorted(cl, s_hint)) - 1
+        (pure Python on lists: for one point this beats the vectorised search)."""
+        cl, seg = self._cum_list, self._seg_list
+        k0 = bisect.bisect_left(cl, s_hint) - 1
         px, py = float(xy[0]), float(xy[1])
         best, best_s = math.inf, s_hint
-        a, ab, len2 = self._a, self._ab, self._len2
+        a, ab, len2 = self._a_list, self._ab_list, self._len2_list
         n = len(a)
         k = max(k0, 0)
         # walk backwards and forwards from the hint until past the window
         for step in (-1, 1):
             j = k if step == 1 else k - 1
-            while 0 <= j < n and abs(cl[j] - s_hint) <= window + self._seg[j]:
+            while 0 <= j < n and abs(cl[j] - s_hint) <= window + seg[j]:
                 ax, ay = a[j]
                 bx, by = ab[j]
                 t = min(max(((px - ax) * bx + (py - ay) * by) / len2[j], 0.0), 1.0)
                 ex, ey = px - ax - t * bx, py - ay - t * by
                 d2 = ex * ex + ey * ey
                 if d2 < best:
-                    best, best_s = d2, cl[j] + t * self._seg[j]
+                    best, best_s = d2, cl[j] + t * seg[j]
                 j += step
-        return float(best_s)
+        return best_s
 
     def point_at(self, s: float | np.ndarray) -> np.ndarray:
         """Point(s) at arc length ``s`` [m] (clamped to the path)."""
