@@ -11,8 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_SF = np.array([1.0, -1.0, -1.0, 1.0])  # corner offsets along the heading (front +)
-_SL = np.array([-1.0, -1.0, 1.0, 1.0])  # and across it (left +)
+#: box corners, counter-clockwise from front-right: signs along the heading (front +) and
+#: across it (left +)
+CORNER_ALONG = np.array([1.0, -1.0, -1.0, 1.0])
+CORNER_ACROSS = np.array([-1.0, -1.0, 1.0, 1.0])
 
 
 def box_corners(
@@ -31,7 +33,8 @@ def box_corners(
     """
     # complex form: centre + e^{i·yaw} · (along + i·across), viewed back as (x, y) pairs
     z = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2).view(np.complex128)
-    offs = (0.5 * np.asarray(length))[:, None] * _SF + (0.5j * np.asarray(width))[:, None] * _SL
+    along = (0.5 * np.asarray(length))[:, None] * CORNER_ALONG
+    offs = along + (0.5j * np.asarray(width))[:, None] * CORNER_ACROSS
     c = z + np.exp(1j * np.asarray(yaw))[:, None] * offs
     return c.view(np.float64).reshape(-1, 4, 2)
 

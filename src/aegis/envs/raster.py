@@ -11,6 +11,8 @@ for the pixels.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -93,7 +95,10 @@ class Rasteriser:
         ]
         self._near_key: bytes | None = None
         self._buf_verts = np.zeros((3, 2 * self._k, 0))
-        self._s_reach2 = (self.max_range + self._s_rad) ** 2
+        self._ns = 0
+        self._near_at = (math.inf, math.inf)
+        self._near_margin = 0.0
+        self._s_reach = self.max_range + self._s_rad
         self._K = [c.intrinsics for c in self.cameras]
         self._Kinv = [np.linalg.inv(K) for K in self._K]
         # columns: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on (u·z, v·z, z)
@@ -175,26 +180,37 @@ class Rasteriser:
         """Vertices ``(3, 2K, N)``, classes, instances and bounding spheres ``(4, N)`` (x, y,
         z, radius) of the static prisms within range followed by the actors' boxes (views
         of reused buffers: the static part is copied only when the set in range changes)."""
-        d = self._s_ctr - ego.xy
-        near = ((d * d).sum(axis=1) < self._s_reach2).nonzero()[0]
-        key = near.tobytes()
         na = len(actors)
-        if key != self._near_key or near.size + na > self._buf_verts.shape[2]:
-            self._near_key, ns = key, near.size
-            cap = ns + max(na, 16)
-            self._buf_verts = np.zeros((3, 2 * self._k, cap))
-            self._buf_verts[..., :ns] = self._s_verts[..., near]
-            self._buf_cls = np.zeros(cap, np.int64)
-            self._buf_cls[:ns] = self._s_cls[near]
-            self._buf_inst = np.zeros(cap, np.int64)
-            self._buf_sph = np.zeros((4, cap))
-            self._buf_sph[:, :ns] = self._s_sph[:, near]
-            self._ns = ns
+        ex, ey = float(ego.xy[0]), float(ego.xy[1])
+        if (
+            math.hypot(ex - self._near_at[0], ey - self._near_at[1]) >= self._near_margin
+            or na > self._buf_verts.shape[2] - self._ns
+        ):
+            # which prisms are in range can only change once the ego has moved farther than
+            # the smallest |distance − reach| of the last check: until then it is reused
+            d = np.sqrt(((self._s_ctr - ego.xy) ** 2).sum(axis=1)) - self._s_reach
+            near = (d < 0.0).nonzero()[0]
+            self._near_at = (ex, ey)
+            self._near_margin = float(np.abs(d).min(initial=np.inf))
+            key = near.tobytes()
+            if key != self._near_key or na > self._buf_verts.shape[2] - near.size:
+                self._near_key, ns = key, near.size
+                cap = ns + max(na, 16)
+                self._buf_verts = np.zeros((3, 2 * self._k, cap))
+                self._buf_verts[..., :ns] = self._s_verts[..., near]
+                self._buf_cls = np.zeros(cap, np.int64)
+                self._buf_cls[:ns] = self._s_cls[near]
+                self._buf_inst = np.zeros(cap, np.int64)
+                self._buf_sph = np.zeros((4, cap))
+                self._buf_sph[:, :ns] = self._s_sph[:, near]
+                self._ns = ns
         ns = self._ns
         n = ns + na
         if na:
             v = self._buf_verts[..., ns:n]
-            foot = actors.corners()[:, self._pad].T  # (2, k, A)
+            foot = actors.corners().T  # (2, 4, A)
+            if self._k > 4:
+                foot = foot[:, self._pad]
             v[:2, : self._k] = foot  # bottom z stays 0 from the allocation
             v[:2, self._k :] = foot
             v[2, self._k :] = actors.height
@@ -202,9 +218,8 @@ class Rasteriser:
             self._buf_inst[ns:n] = actors.inst
             sph = self._buf_sph[:, ns:n]
             sph[:2] = actors.xy.T
-            half = 0.5 * actors.height
-            sph[2] = half
-            sph[3] = np.sqrt(0.25 * (actors.length**2 + actors.width**2) + half * half)
+            sph[2] = 0.5 * actors.height
+            sph[3] = actors.bound_radius()
         verts = self._buf_verts if n == self._buf_verts.shape[2] else self._buf_verts[..., :n]
         return verts, self._buf_cls[:n], self._buf_inst[:n], self._buf_sph[:, :n]
 

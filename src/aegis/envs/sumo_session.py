@@ -11,6 +11,7 @@ import libsumo
 import numpy as np
 
 from aegis.envs import classes as C
+from aegis.envs.geometry import CORNER_ACROSS, CORNER_ALONG
 from aegis.envs.towns import TownFiles
 from aegis.envs.world import Actors
 
@@ -47,6 +48,15 @@ class _Info:
     width: float
     height: float
     person: bool
+
+    def __post_init__(self) -> None:
+        #: (length, width, height, class, instance, bounding-sphere radius) as one row
+        r = math.sqrt(0.25 * (self.length**2 + self.width**2 + self.height**2))
+        self.meta = (self.length, self.width, self.height, float(self.cls), float(self.inst), r)
+        #: footprint corners relative to the centre, heading along +real (same order as
+        #: ``geometry.box_corners``)
+        half_l, half_w = 0.5 * self.length, 0.5 * self.width
+        self.corner_offsets = half_l * CORNER_ALONG + 1j * half_w * CORNER_ACROSS
 
 
 def sumo_yaw(angle_deg: float) -> float:
@@ -246,10 +256,11 @@ class SumoSession:
         return res
 
     def actors(self) -> Actors:
-        """All subscribed vehicles and persons except the ego, as centred boxes."""
+        """All subscribed vehicles and persons except the ego, as centred boxes (with their
+        footprint corners, which the renderer and the collision test both need)."""
         veh = libsumo.vehicle.getAllSubscriptionResults()
         per = libsumo.person.getAllSubscriptionResults()
-        ids, rows = [], []
+        ids, rows, offs, meta = [], [], [], []
         P, A, V = libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED
         for table in (veh, per):
             for vid, res in table.items():
@@ -260,28 +271,37 @@ class SumoSession:
                 if abs(x) > 1e8:  # not yet placed: SUMO's INVALID_DOUBLE_VALUE (-2**30)
                     continue
                 yaw = math.radians(90.0 - res[A])
+                c, s = math.cos(yaw), math.sin(yaw)
                 if not info.person:  # SUMO reports vehicles by their front bumper
-                    x -= 0.5 * info.length * math.cos(yaw)
-                    y -= 0.5 * info.length * math.sin(yaw)
+                    x -= 0.5 * info.length * c
+                    y -= 0.5 * info.length * s
                 speed = self._scripted_speed.get(vid, res[V])
                 ids.append(vid)
-                rows.append(
-                    (x, y, yaw, speed, info.length, info.width, info.height, info.cls, info.inst)
-                )
+                rows.append((x, y, yaw, speed, c, s))
+                offs.append(info.corner_offsets)
+                meta.append(info.meta)
         if not ids:
             return Actors()
-        m = np.array(rows, dtype=np.float64)
-        return Actors(
+        m = np.array(rows, dtype=np.float64).T  # (6, A): one contiguous row per field
+        m = np.ascontiguousarray(m)
+        meta = np.array(meta).T  # (6, A)
+        xy = np.ascontiguousarray(m[:2].T)
+        # corners = centre + e^{i·yaw} · (along + i·across), as (x, y) pairs
+        z = xy.view(np.complex128) + (m[4] + 1j * m[5])[:, None] * np.array(offs)
+        out = Actors(
             ids=ids,
-            cls=m[:, 7].astype(np.int64),
-            inst=m[:, 8].astype(np.int64),
-            xy=m[:, :2],
-            yaw=m[:, 2],
-            length=m[:, 4],
-            width=m[:, 5],
-            height=m[:, 6],
-            speed=m[:, 3],
+            cls=meta[3].astype(np.int64),
+            inst=meta[4].astype(np.int64),
+            xy=xy,
+            yaw=m[2],
+            length=meta[0],
+            width=meta[1],
+            height=meta[2],
+            speed=m[3],
         )
+        out.__dict__["_corners"] = z.view(np.float64).reshape(-1, 4, 2)
+        out.__dict__["_bound_radius"] = meta[5]
+        return out
 
     def ego_collided(self) -> bool:
         """True when SUMO's own collision list names the ego this step."""

@@ -83,6 +83,14 @@ class Actors:
             self.__dict__["_corners"] = c
         return c
 
+    def bound_radius(self) -> np.ndarray:
+        """Radius of each box's bounding sphere ``(A,)`` [m] (centre at half height)."""
+        r = self.__dict__.get("_bound_radius")
+        if r is None:
+            r = 0.5 * np.sqrt(self.length**2 + self.width**2 + self.height**2)
+            self.__dict__["_bound_radius"] = r
+        return r
+
     def index(self, actor_id: str) -> int:
         return self.ids.index(actor_id)
 
@@ -93,13 +101,17 @@ class Actors:
             return Actors()
         if len(parts) == 1:
             return parts[0]
-        return Actors(
+        out = Actors(
             ids=[i for p in parts for i in p.ids],
             **{
                 k: np.concatenate([getattr(p, k) for p in parts])
                 for k in ("cls", "inst", "xy", "yaw", "length", "width", "height", "speed")
             },
         )
+        # carry the per-part caches (static parts keep theirs across steps)
+        out.__dict__["_corners"] = np.concatenate([p.corners() for p in parts])
+        out.__dict__["_bound_radius"] = np.concatenate([p.bound_radius() for p in parts])
+        return out
 
 
 @dataclass(frozen=True)
