@@ -94,16 +94,17 @@ class Rasteriser:
             for n in self._sky_rows
         ]
         self._near_key: bytes | None = None
-        self._buf_verts = np.zeros((3, 2 * self._k, 0))
+        self._buf_verts = np.zeros((4, 2 * self._k, 0))
         self._ns = 0
         self._near_at = (math.inf, math.inf)
         self._near_margin = 0.0
         self._s_reach = self.max_range + self._s_rad
         self._K = [c.intrinsics for c in self.cameras]
-        self._Kinv = [np.linalg.inv(K) for K in self._K]
-        # columns: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on (u·z, v·z, z)
+        # rows: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on (u·z, v·z, z)
         self._side = [
-            np.array([[1.0, -1.0, 0.0, 0.0], [0.0, 0.0, 1.0, -1.0], [1.0, w + 1.0, 1.0, h + 1.0]])
+            np.array(
+                [[1.0, 0.0, 1.0], [-1.0, 0.0, w + 1.0], [0.0, 1.0, 1.0], [0.0, -1.0, h + 1.0]]
+            )
             for w, h in ((cam.width, cam.height) for cam in self.cameras)
         ]
         self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
@@ -150,9 +151,8 @@ class Rasteriser:
         self._s_cls = np.array([p.cls for p in prisms], dtype=np.int64)
         # (coordinate, vertex, object) layout: numpy reduces over small leading axes far
         # faster than over a middle one, and one 3×3 product transforms every vertex
-        self._s_verts = np.ascontiguousarray(
-            self._extrude(self._s_foot, self._s_z).transpose(2, 1, 0)
-        )
+        v = self._extrude(self._s_foot, self._s_z).transpose(2, 1, 0)  # (3, 2K, N)
+        self._s_verts = np.concatenate([v, np.ones((1, *v.shape[1:]))])  # homogeneous
         # centroid of the footprint's own vertices (the padding repeats one of them)
         self._s_ctr = np.array(
             [np.asarray(p.footprint, dtype=np.float64).mean(axis=0) for p in prisms]
@@ -177,9 +177,10 @@ class Rasteriser:
 
     # ------------------------------------------------------------------ per frame
     def _gather(self, ego: EgoState, actors: Actors) -> tuple[np.ndarray, ...]:
-        """Vertices ``(3, 2K, N)``, classes, instances and bounding spheres ``(4, N)`` (x, y,
-        z, radius) of the static prisms within range followed by the actors' boxes (views
-        of reused buffers: the static part is copied only when the set in range changes)."""
+        """Homogeneous vertices ``(4, 2K, N)``, classes, instances and bounding spheres
+        ``(4, N)`` (x, y, z, radius) of the static prisms within range followed by the
+        actors' boxes (views of reused buffers: the static part is copied only when the set
+        in range changes)."""
         na = len(actors)
         ex, ey = float(ego.xy[0]), float(ego.xy[1])
         if (
@@ -196,7 +197,8 @@ class Rasteriser:
             if key != self._near_key or na > self._buf_verts.shape[2] - near.size:
                 self._near_key, ns = key, near.size
                 cap = ns + max(na, 16)
-                self._buf_verts = np.zeros((3, 2 * self._k, cap))
+                self._buf_verts = np.ones((4, 2 * self._k, cap))
+                self._buf_verts[2, : self._k] = 0.0  # actors' bottom z
                 self._buf_verts[..., :ns] = self._s_verts[..., near]
                 self._buf_cls = np.zeros(cap, np.int64)
                 self._buf_cls[:ns] = self._s_cls[near]
@@ -211,7 +213,7 @@ class Rasteriser:
             foot = actors.corners().T  # (2, 4, A)
             if self._k > 4:
                 foot = foot[:, self._pad]
-            v[:2, : self._k] = foot  # bottom z stays 0 from the allocation
+            v[:2, : self._k] = foot  # bottom z stays 0, w stays 1 from the allocation
             v[:2, self._k :] = foot
             v[2, self._k :] = actors.height
             self._buf_cls[ns:n] = actors.cls
@@ -292,18 +294,20 @@ class Rasteriser:
         dst_i: np.ndarray | None,
         sph: np.ndarray,
     ) -> None:
-        if verts.shape[0] == 0:
+        n = verts.shape[2]
+        if n == 0:
             return
         Km = self._K[k]
-        n = verts.shape[2]
         # exact frustum cull on the vertices: an object is out when all its vertices lie
         # behind the near plane or outside one side plane (homogeneous image coordinates
         # (u·z, v·z, z) = K [R | t] X make the side planes linear); objects whose bounding
         # sphere is under half a pixel are skipped
-        KR = Km @ R
-        hv = KR @ verts.reshape(3, -1) + (KR @ -c)[:, None]  # (3, 2K·N)
-        side = (self._side[k].T @ hv).reshape(4, 2 * self._k, n).max(axis=1).min(axis=0)
-        hv = hv.reshape(3, 2 * self._k, n)
+        P = np.empty((3, 4))
+        P[:, :3] = Km @ R
+        P[:, 3] = P[:, :3] @ -c
+        V = verts.reshape(4, -1)  # homogeneous (X, Y, Z, 1)
+        side = ((self._side[k] @ P) @ V).reshape(4, 2 * self._k, n).max(axis=1).min(axis=0)
+        hv = (P @ V).reshape(3, 2 * self._k, n)
         z = hv[2]
         zmax = z.max(axis=0)
         zc = R[2] @ sph[:3] - R[2] @ c  # depth of the sphere centres [m]
@@ -340,13 +344,11 @@ class Rasteriser:
                 clipped.add(i)
         if not every:
             # near-plane-straddling objects: clip in camera coordinates, then project
-            kinv = self._Kinv[k]
             for i in (~whole).nonzero()[0].tolist():
-                p = self._clip_near((kinv @ h[:, :, i]).T)
-                if p.shape[0] < 3:
+                q = self._clip_near(h[:, :, i])
+                if q.shape[1] < 3:
                     continue
-                uvz = p @ Km.T
-                polys[i] = self._clip_poly(uvz[:, :2] / uvz[:, 2:], k)
+                polys[i] = self._clip_poly((q[:2] / q[2]).T, k)
                 clipped.add(i)
         self._paint(polys, clipped, ctr, c, cls, inst, dst, dst_i)
 
@@ -394,16 +396,17 @@ class Rasteriser:
             return None
         return (clipped.reshape(-1, 2) * (1 << _SHIFT)).astype(np.int32)
 
-    def _clip_near(self, p: np.ndarray) -> np.ndarray:
-        """Camera-frame vertices of a prism in front of the near plane plus its edges' crossings."""
-        front = p[:, 2] > _NEAR
-        a, b = p[self._e0], p[self._e1]
-        za, zb = a[:, 2], b[:, 2]
-        cross = (za - _NEAR) * (zb - _NEAR) < 0
-        t = (_NEAR - za[cross]) / (zb[cross] - za[cross])
-        inter = a[cross] + t[:, None] * (b[cross] - a[cross])
-        q = np.concatenate([p[front], inter])
-        q[:, 2] = np.maximum(q[:, 2], _NEAR)
+    def _clip_near(self, h: np.ndarray) -> np.ndarray:
+        """A prism's vertices in front of the near plane plus its edges' crossings of it,
+        ``(3, m)``, from its ``(3, 2K)`` homogeneous image coordinates (u·z, v·z, z): they
+        are linear in the camera-frame point, so the edges are clipped there directly."""
+        z = h[2]
+        za, zb = z[self._e0], z[self._e1]
+        cross = ((za - _NEAR) * (zb - _NEAR) < 0).nonzero()[0]
+        a, b = h[:, self._e0[cross]], h[:, self._e1[cross]]
+        t = (_NEAR - a[2]) / (b[2] - a[2])
+        q = np.concatenate([h[:, z > _NEAR], a + t * (b - a)], axis=1)
+        np.maximum(q[2], _NEAR, out=q[2])
         return q
 
     # ------------------------------------------------------------------ debug view

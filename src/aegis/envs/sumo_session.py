@@ -55,7 +55,8 @@ class _Info:
         self.meta = (self.length, self.width, self.height, float(self.cls), float(self.inst), r)
         #: footprint corners relative to the centre, heading along +real (same order as
         #: ``geometry.box_corners``)
-        half_l, half_w = 0.5 * self.length, 0.5 * self.width
+        self.half_length = half_l = 0.5 * self.length
+        half_w = 0.5 * self.width
         self.corner_offsets = half_l * CORNER_ALONG + 1j * half_w * CORNER_ACROSS
 
 
@@ -262,22 +263,23 @@ class SumoSession:
         per = libsumo.person.getAllSubscriptionResults()
         ids, rows, offs, meta = [], [], [], []
         P, A, V = libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED
-        for table in (veh, per):
+        get, scripted = self._info.get, self._scripted_speed
+        rad, cos, sin = math.radians, math.cos, math.sin
+        for table in (veh, per) if per else (veh,):
             for vid, res in table.items():
-                info = self._info.get(vid)
-                if info is None or vid == "ego" or not res:
+                info = get(vid)
+                if info is None or not res or vid == "ego":
                     continue
                 x, y = res[P]
-                if abs(x) > 1e8:  # not yet placed: SUMO's INVALID_DOUBLE_VALUE (-2**30)
+                if x < -1e8:  # not yet placed: SUMO's INVALID_DOUBLE_VALUE (-2**30)
                     continue
-                yaw = math.radians(90.0 - res[A])
-                c, s = math.cos(yaw), math.sin(yaw)
+                yaw = rad(90.0 - res[A])
+                c, s = cos(yaw), sin(yaw)
                 if not info.person:  # SUMO reports vehicles by their front bumper
-                    x -= 0.5 * info.length * c
-                    y -= 0.5 * info.length * s
-                speed = self._scripted_speed.get(vid, res[V])
+                    x -= info.half_length * c
+                    y -= info.half_length * s
                 ids.append(vid)
-                rows.append((x, y, yaw, speed, c, s))
+                rows.append((x, y, yaw, scripted.get(vid, res[V]), c, s))
                 offs.append(info.corner_offsets)
                 meta.append(info.meta)
         if not ids:
