@@ -73,3 +73,13 @@ def test_boxes_overlap_agrees_with_opencv_polygon_intersection():
     # corners: centre ± half extents along and across the heading, counter-clockwise
     c = box_corners(np.array([[1.0, 2.0]]), np.array([np.pi / 2]), np.array([4.0]), [2.0])[0]
     np.testing.assert_allclose(c, [[2.0, 4.0], [2.0, 0.0], [0.0, 0.0], [0.0, 4.0]], atol=1e-12)
+
+
+def test_path_corridor_never_rejects_a_point_within_the_radius():
+    t = np.linspace(0.0, np.pi, 40)
+    p = Path(np.stack([30.0 * np.cos(t), 30.0 * np.sin(t)], axis=1))  # a bend
+    pts = np.random.default_rng(1).uniform(-40.0, 40.0, (20000, 2))
+    dist = np.abs(p.project(pts)[1])
+    got = p.maybe_within(pts, 2.45)
+    assert got[dist <= 2.45].all()  # conservative: never a false rejection
+    assert not got[dist > 3.5].any()  # and tight to within the raster's margin

@@ -205,15 +205,13 @@ class DrivingCore:
         if not len(a):
             return DISTANCE_MAX, 0.0
         path = self.scenario.path
-        near = d2 < DISTANCE_MAX**2
-        cand = None if near.all() else near.nonzero()[0]
-        if cand is not None and cand.size == 0:
+        # broad phase: within range, and maybe within the widest lateral threshold of the
+        # path (a raster look-up; most actors drive elsewhere)
+        reach = 0.5 * (ego.width + max(float(a.width.max()), 2.5)) + 0.3
+        cand = ((d2 < DISTANCE_MAX**2) & path.maybe_within(a.xy, reach)).nonzero()[0]
+        if cand.size == 0:
             return DISTANCE_MAX, 0.0
-        xy, wid, lng = (
-            (a.xy, a.width, a.length)
-            if cand is None
-            else (a.xy[cand], a.width[cand], a.length[cand])
-        )
+        xy, wid, lng = a.xy[cand], a.width[cand], a.length[cand]
         s, d = path.project(xy)
         ahead = s - self._s_ego
         inpath = (np.abs(d) < 0.5 * (ego.width + wid) + 0.3) & (np.abs(ahead - 50.0) < 50.0)
@@ -221,7 +219,7 @@ class DrivingCore:
             return DISTANCE_MAX, 0.0
         gaps = np.where(inpath, ahead - 0.5 * (ego.length + lng), np.inf)
         k = int(gaps.argmin())
-        j = k if cand is None else int(cand[k])
+        j = int(cand[k])
         self.lead_index = j
         v_front = a.speed[j] * math.cos(a.yaw[j] - path.heading_at(float(s[k])))
         return float(max(gaps[k], 0.0)), float(ego.speed - v_front)

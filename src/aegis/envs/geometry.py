@@ -93,6 +93,7 @@ class Path:
         object.__setattr__(self, "_headings", np.arctan2(ab[:, 1], ab[:, 0]).tolist())
         for name in ("_a", "_ab", "_len2", "_seg"):  # lists for the scalar search
             object.__setattr__(self, f"{name}_list", getattr(self, name).tolist())
+        object.__setattr__(self, "_corridors", {})
         # complex form for the vectorised projection: segment starts, directions, and
         # conj(direction) / |direction|² (so the projection parameter is one product)
         object.__setattr__(self, "_ca", a[:, 0] + 1j * a[:, 1])
@@ -118,6 +119,34 @@ class Path:
         # left of the direction when Im(conj(direction) · offset) > 0
         cross = (self._cab[k].conj() * w[r, k]).imag
         return s, np.copysign(dist[r, k], cross)
+
+    def maybe_within(self, xy: np.ndarray, radius: float) -> np.ndarray:
+        """Conservative broad phase for :meth:`project`: ``(P,)`` bool, False only where a
+        point is certainly farther than ``radius`` [m] from the path (True: it may be
+        nearer). One look-up in a 0.25 m raster of the path drawn ``radius`` plus two
+        cells wide on each side, made on first use per radius."""
+        grid = self._corridors.get(radius)
+        if grid is None:
+            grid = self._corridors[radius] = self._corridor(float(radius))
+        img, lo, inv_res, top = grid
+        ij = ((np.asarray(xy, dtype=np.float64).reshape(-1, 2) - lo) * inv_res).astype(np.intp)
+        # points off the raster go to its border cells, which the margin leaves empty
+        np.maximum(ij, 0, out=ij)
+        np.minimum(ij, top, out=ij)
+        return img[ij[:, 1], ij[:, 0]] > 0
+
+    def _corridor(self, radius: float, res: float = 0.25) -> tuple[np.ndarray, ...]:
+        import cv2
+
+        lo = self.points.min(axis=0) - radius - 2.0
+        w, h = np.ceil((self.points.max(axis=0) + radius + 2.0 - lo) / res).astype(int) + 1
+        img = np.zeros((h, w), np.uint8)
+        # cell (i, j) covers [lo + (i, j)·res, +res): its centre is at +res/2; two cells of
+        # margin cover any point of a cell whose centre is within the drawn width
+        pts = np.round(((self.points - lo) / res - 0.5) * 16).astype(np.int32)
+        thick = 2 * int(np.ceil(radius / res + 2.0)) + 1
+        cv2.polylines(img, [pts], False, 1, thickness=thick, lineType=cv2.LINE_8, shift=4)
+        return img, lo, 1.0 / res, np.array([w - 1, h - 1])
 
     def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
         """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``
