@@ -102,12 +102,11 @@ class Rasteriser:
         self._K = [c.intrinsics for c in self.cameras]
         # rows: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on (u·z, v·z, z)
         self._side = [
-            np.array(
-                [[1.0, 0.0, 1.0], [-1.0, 0.0, w + 1.0], [0.0, 1.0, 1.0], [0.0, -1.0, h + 1.0]]
-            )
+            np.array([[1.0, 0.0, 1.0], [-1.0, 0.0, w + 1.0], [0.0, 1.0, 1.0], [0.0, -1.0, h + 1.0]])
             for w, h in ((cam.width, cam.height) for cam in self.cameras)
         ]
         self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
+        self._guard16 = [int(g) << _SHIFT for g in self._guard]  # in fixed point
         self._band = [
             np.array(
                 [[-g, -g], [c.width + g, -g], [c.width + g, c.height + g], [-g, c.height + g]],
@@ -309,7 +308,7 @@ class Rasteriser:
         side = ((self._side[k] @ P) @ V).reshape(4, 2 * self._k, n).max(axis=1).min(axis=0)
         hv = (P @ V).reshape(3, 2 * self._k, n)
         z = hv[2]
-        zmax = z.max(axis=0)
+        zmax, zmin = z.max(axis=0), z.min(axis=0)
         zc = R[2] @ sph[:3] - R[2] @ c  # depth of the sphere centres [m]
         keep = (side >= 0.0) & (zmax > _NEAR)
         keep &= (2.0 * Km[0, 0]) * sph[3] >= np.maximum(zc, _NEAR)
@@ -318,44 +317,37 @@ class Rasteriser:
             return
         ctr, cls, inst = sph[:2, idx], cls[idx], inst[idx]
         h = hv[..., idx]
-        whole = z[:, idx].min(axis=0) > _NEAR
-        # per kept object: fixed-point image polygon (None: not drawn); ``clipped`` ones
-        # are already convex hulls (near-plane or guard-band clipping computed them)
-        clipped: set[int] = set()
+        whole = zmin[idx] > _NEAR
         every = bool(whole.all())
         iw = None if every else whole.nonzero()[0]
         q = h if every else h[..., iw]
         uvf = q[:2] / q[2]  # (2, 2K, m)
         uv = (uvf * float(1 << _SHIFT)).astype(np.int32)
         uv = np.ascontiguousarray(uv.transpose(2, 1, 0))  # (m, 2K, 2) for OpenCV
-        polys: list[np.ndarray | None]
+        # convex image polygon of each object in front of the near plane, fixed point
+        hull = cv2.convexHull
+        poly_w = [hull(p) for p in uv]
+        if uv.shape[0]:
+            # polygons reaching far outside the image are slow to fill: clip them exactly
+            far = np.abs(uv.reshape(uv.shape[0], -1)).max(axis=1) > self._guard16[k]
+            for j in far.nonzero()[0].tolist():
+                poly_w[j] = self._clip_poly(uvf[:, :, j].T, k)
         if every:
-            polys = list(uv)
-        else:
-            polys = [None] * idx.size
-            for i, pts in zip(iw.tolist(), uv, strict=True):
-                polys[i] = pts
-        # polygons reaching far outside the image are slow to fill: clip them exactly
-        far = (np.abs(uvf).max(axis=(0, 1)) > self._guard[k]).nonzero()[0]
-        if far.size:
-            for j in far.tolist():
-                i = j if every else int(iw[j])
-                polys[i] = self._clip_poly(uvf[:, :, j].T, k)
-                clipped.add(i)
-        if not every:
-            # near-plane-straddling objects: clip in camera coordinates, then project
-            for i in (~whole).nonzero()[0].tolist():
-                q = self._clip_near(h[:, :, i])
-                if q.shape[1] < 3:
-                    continue
+            self._paint(poly_w, ctr, c, cls, inst, dst, dst_i)
+            return
+        polys: list[np.ndarray | None] = [None] * idx.size
+        for i, pts in zip(iw.tolist(), poly_w, strict=True):
+            polys[i] = pts
+        # near-plane-straddling objects: clip, then project
+        for i in (~whole).nonzero()[0].tolist():
+            q = self._clip_near(h[:, :, i])
+            if q.shape[1] >= 3:
                 polys[i] = self._clip_poly((q[:2] / q[2]).T, k)
-                clipped.add(i)
-        self._paint(polys, clipped, ctr, c, cls, inst, dst, dst_i)
+        self._paint(polys, ctr, c, cls, inst, dst, dst_i)
 
     @staticmethod
     def _paint(
         polys: list[np.ndarray | None],
-        clipped: set[int],
         ctr: np.ndarray,
         c: np.ndarray,
         cls: np.ndarray,
@@ -364,24 +356,23 @@ class Rasteriser:
         dst_i: np.ndarray | None,
     ) -> None:
         """Fill the polygons far → near (``ctr``: ``(2, n)`` footprint centres [m], ``c``:
-        camera centre [m]), one convex fill per object. (One fillPoly call for several
+        camera centre [m]), one convex fill per convex polygon. (One fillPoly call for several
         polygons would be fewer calls, but OpenCV fills the polygons of one call even-odd:
         where two same-class objects overlapped, the overlap stayed unpainted.)"""
         dist = ((ctr - c[:2, None]) ** 2).sum(axis=0)
         order = (-dist).argsort(kind="stable").tolist()
         cls_l = cls.tolist()
-        hull, fill, line = cv2.convexHull, cv2.fillConvexPoly, cv2.LINE_8
+        fill, line = cv2.fillConvexPoly, cv2.LINE_8
         if dst_i is None:
             for j in order:
                 pts = polys[j]
                 if pts is not None:
-                    fill(dst, pts if j in clipped else hull(pts), cls_l[j], line, _SHIFT)
+                    fill(dst, pts, cls_l[j], line, _SHIFT)
             return
         inst_l = inst.tolist()
         for j in order:
             pts = polys[j]
             if pts is not None:
-                pts = pts if j in clipped else hull(pts)
                 fill(dst, pts, cls_l[j], line, _SHIFT)
                 fill(dst_i, pts, inst_l[j], line, _SHIFT)
 
