@@ -233,7 +233,7 @@ class DrivingCore:
             d2 = (dxy * dxy).sum(axis=1)
         if d2 is not None and not hit:
             # broad phase on bounding circles, then the separating-axis test
-            r = 0.5 * np.hypot(a.length, a.width) + 0.5 * math.hypot(ego.length, ego.width)
+            r = a.foot_radius() + 0.5 * math.hypot(ego.length, ego.width)
             near = (d2 < r * r).nonzero()[0]
             if near.size:
                 corners = a.corners()[near]

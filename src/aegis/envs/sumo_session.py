@@ -50,9 +50,11 @@ class _Info:
     person: bool
 
     def __post_init__(self) -> None:
-        #: (length, width, height, class, instance, bounding-sphere radius) as one row
+        #: (length, width, height, class, instance, bounding-sphere radius, footprint
+        #: circle radius) as one row
         r = math.sqrt(0.25 * (self.length**2 + self.width**2 + self.height**2))
-        self.meta = (self.length, self.width, self.height, float(self.cls), float(self.inst), r)
+        rf = 0.5 * math.hypot(self.length, self.width)
+        self.meta = (self.length, self.width, self.height, float(self.cls), float(self.inst), r, rf)
         #: footprint corners relative to the centre, heading along +real (same order as
         #: ``geometry.box_corners``)
         self.half_length = half_l = 0.5 * self.length
@@ -286,7 +288,7 @@ class SumoSession:
             return Actors()
         m = np.array(rows, dtype=np.float64).T  # (6, A): one contiguous row per field
         m = np.ascontiguousarray(m)
-        meta = np.array(meta).T  # (6, A)
+        meta = np.array(meta).T  # (7, A)
         xy = np.ascontiguousarray(m[:2].T)
         # corners = centre + e^{i·yaw} · (along + i·across), as (x, y) pairs
         z = xy.view(np.complex128) + (m[4] + 1j * m[5])[:, None] * np.array(offs)
@@ -303,6 +305,7 @@ class SumoSession:
         )
         out.__dict__["_corners"] = z.view(np.float64).reshape(-1, 4, 2)
         out.__dict__["_bound_radius"] = meta[5]
+        out.__dict__["_foot_radius"] = meta[6]
         return out
 
     def ego_collided(self) -> bool:

@@ -91,6 +91,14 @@ class Actors:
             self.__dict__["_bound_radius"] = r
         return r
 
+    def foot_radius(self) -> np.ndarray:
+        """Radius of each footprint's circumscribed circle ``(A,)`` [m]."""
+        r = self.__dict__.get("_foot_radius")
+        if r is None:
+            r = 0.5 * np.hypot(self.length, self.width)
+            self.__dict__["_foot_radius"] = r
+        return r
+
     def index(self, actor_id: str) -> int:
         return self.ids.index(actor_id)
 
@@ -111,6 +119,7 @@ class Actors:
         # carry the per-part caches (static parts keep theirs across steps)
         out.__dict__["_corners"] = np.concatenate([p.corners() for p in parts])
         out.__dict__["_bound_radius"] = np.concatenate([p.bound_radius() for p in parts])
+        out.__dict__["_foot_radius"] = np.concatenate([p.foot_radius() for p in parts])
         return out
 
 
