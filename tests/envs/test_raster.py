@@ -114,3 +114,13 @@ def test_camera_validation():
         rig("fisheye")
     with pytest.raises(ValueError, match="share one image size"):
         Rasteriser(_scene(), [CameraSpec(width=80), CameraSpec(width=64)])
+
+
+def test_camera_projection_is_k_times_r_t():
+    for cam in rig("tri") + rig("left30"):
+        xy, yaw = np.array([3.0, -7.0]), 0.7
+        P, c = cam.projection(xy, yaw)
+        R, c_ref = cam.pose(xy, yaw)
+        np.testing.assert_allclose(c, c_ref)
+        ref = cam.intrinsics @ np.concatenate([R, -(R @ c_ref)[:, None]], axis=1)
+        np.testing.assert_allclose(P, ref, atol=1e-12)

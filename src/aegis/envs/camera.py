@@ -84,6 +84,40 @@ class CameraSpec:
         )
         return R, c
 
+    def projection(self, ego_xy: np.ndarray, ego_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """Projection ``P = K [R | −R C]`` (3×4: world point → homogeneous pixel
+        (u·z, v·z, z), z the depth [m]) and the camera centre ``C`` [m], in scalar
+        arithmetic (the 3×3 products cost more as numpy calls than they compute)."""
+        yaw = ego_yaw + math.radians(self.yaw)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        th = math.radians(self.pitch)
+        ct, st = math.cos(th), math.sin(th)
+        ey = float(ego_yaw)
+        cx_, cy_ = (
+            float(ego_xy[0]) + self.forward * math.cos(ey),
+            float(ego_xy[1]) + (self.forward * math.sin(ey)),
+        )
+        cz_ = self.mount_height
+        r0 = (sy, -cy, 0.0)  # rows of R, as in pose()
+        r1 = (st * cy, st * sy, -ct)
+        r2 = (ct * cy, ct * sy, st)
+        t = [-(r[0] * cx_ + r[1] * cy_ + r[2] * cz_) for r in (r0, r1, r2)]
+        f = self.focal
+        u0, v0 = (self.width - 1) / 2.0, (self.height - 1) / 2.0
+        P = np.array(
+            [
+                [f * r0[0] + u0 * r2[0], f * r0[1] + u0 * r2[1], u0 * r2[2], f * t[0] + u0 * t[2]],
+                [
+                    f * r1[0] + v0 * r2[0],
+                    f * r1[1] + v0 * r2[1],
+                    f * r1[2] + v0 * r2[2],
+                    f * t[1] + v0 * t[2],
+                ],
+                [r2[0], r2[1], r2[2], t[2]],
+            ]
+        )
+        return P, np.array((cx_, cy_, cz_))
+
     def sky_mask(self) -> np.ndarray:
         """``(H, W)`` bool: pixels whose rays point at or above the horizon (flat ground)."""
         kinv = np.linalg.inv(self.intrinsics)

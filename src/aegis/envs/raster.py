@@ -141,6 +141,8 @@ class Rasteriser:
         self.bev_raster = bev
         # BEV pixel (col, row, 1) -> world (X, Y, 1)
         self._A = np.array([[self.res, 0.0, xmin], [0.0, -self.res, ymax], [0.0, 0.0, 1.0]])
+        # the same to homogeneous ground points (X, Y, Z = 0, 1)
+        self._EA = np.array([self._A[0], self._A[1], [0.0, 0.0, 0.0], self._A[2]])
 
     def _build_prisms(self) -> None:
         prisms = self.scene.prisms
@@ -242,12 +244,12 @@ class Rasteriser:
         out = np.empty((len(self.cameras), cam0.height, cam0.width), np.uint8)
         out_i = np.zeros(out.shape, np.int32) if instance else None
         for k, cam in enumerate(self.cameras):
-            R, c = cam.pose(ego.xy, ego.yaw)
-            self._ground(k, cam, R, c, out[k])
+            P, c = cam.projection(ego.xy, ego.yaw)
+            self._ground(k, cam, P, out[k])
             self._objects(
                 k,
                 cam,
-                R,
+                P,
                 c,
                 verts,
                 cls,
@@ -258,21 +260,16 @@ class Rasteriser:
             )
         return (out, out_i) if instance else out
 
-    def _ground(
-        self, k: int, cam: CameraSpec, R: np.ndarray, c: np.ndarray, dst: np.ndarray
-    ) -> None:
+    def _ground(self, k: int, cam: CameraSpec, P: np.ndarray, dst: np.ndarray) -> None:
         n_sky = self._sky_rows[k]
         dst[:n_sky] = C.SKY
         if n_sky >= cam.height:
             return
-        # ground plane (X, Y, 1) -> image: K [r1 r2 t]; BEV px -> ground: A; the rows below
-        # the horizon start at image row n_sky
-        rt = R.copy()
-        rt[:, 2] = -(R @ c)
-        hw = self._K[k] @ rt
+        # BEV px -> ground point (X, Y, 0, 1): EA; ground -> image: P; the rows below the
+        # horizon start at image row n_sky
         cv2.warpPerspective(
             self.bev_raster,
-            self._shift_rows[k] @ hw @ self._A,
+            self._shift_rows[k] @ (P @ self._EA),
             (cam.width, cam.height - n_sky),
             dst=dst[n_sky:],
             flags=cv2.INTER_NEAREST,
@@ -284,7 +281,7 @@ class Rasteriser:
         self,
         k: int,
         cam: CameraSpec,
-        R: np.ndarray,
+        P: np.ndarray,
         c: np.ndarray,
         verts: np.ndarray,
         cls: np.ndarray,
@@ -296,22 +293,18 @@ class Rasteriser:
         n = verts.shape[2]
         if n == 0:
             return
-        Km = self._K[k]
         # exact frustum cull on the vertices: an object is out when all its vertices lie
         # behind the near plane or outside one side plane (homogeneous image coordinates
         # (u·z, v·z, z) = K [R | t] X make the side planes linear); objects whose bounding
         # sphere is under half a pixel are skipped
-        P = np.empty((3, 4))
-        P[:, :3] = Km @ R
-        P[:, 3] = P[:, :3] @ -c
         V = verts.reshape(4, -1)  # homogeneous (X, Y, Z, 1)
         side = ((self._side[k] @ P) @ V).reshape(4, 2 * self._k, n).max(axis=1).min(axis=0)
         hv = (P @ V).reshape(3, 2 * self._k, n)
         z = hv[2]
         zmax, zmin = z.max(axis=0), z.min(axis=0)
-        zc = R[2] @ sph[:3] - R[2] @ c  # depth of the sphere centres [m]
+        zc = P[2, :3] @ sph[:3] + P[2, 3]  # depth of the sphere centres [m]
         keep = (side >= 0.0) & (zmax > _NEAR)
-        keep &= (2.0 * Km[0, 0]) * sph[3] >= np.maximum(zc, _NEAR)
+        keep &= (2.0 * cam.focal) * sph[3] >= np.maximum(zc, _NEAR)
         idx = keep.nonzero()[0]
         if idx.size == 0:
             return
