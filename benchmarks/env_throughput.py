@@ -6,7 +6,8 @@ Rows: raw libsumo stepping of the same scene (the ceiling), raw libsumo + readin
 through subscriptions, the rasteriser alone (per 45×80 camera frame), our gymnasium env with
 rendering, the TorchRL env (``rollout``, which stacks all steps at the end), a TorchRL
 ``Collector`` in this process, a ``MultiSyncCollector`` with 2 worker processes, and
-highway-env ``intersection-v0`` as the peer reference (if installed).
+highway-env ``intersection-v0`` as the peer reference (if installed:
+``pip install -e ".[peers]"``). Rows timed by ``_timeit`` report the best of three runs.
 """
 
 from __future__ import annotations
@@ -27,10 +28,19 @@ from aegis.envs.scenarios import make_scenario
 from aegis.envs.torchrl_env import AegisEnv
 
 
+REPEAT = 3
+
+
 def _timeit(fn, n: int) -> float:
-    t = time.perf_counter()
-    fn(n)
-    return n / (time.perf_counter() - t)
+    """Steps/s of ``fn(n)``: the best of ``REPEAT`` timed runs after a short warm-up (like
+    ``timeit``: the machine's noise only ever slows a run; here it is ±5–15 %)."""
+    fn(max(n // 10, 1))
+    best = 0.0
+    for _ in range(REPEAT):
+        t = time.perf_counter()
+        fn(n)
+        best = max(best, n / (time.perf_counter() - t))
+    return best
 
 
 def raw_libsumo(scenario: str, n: int, *, read: bool) -> float:
