@@ -27,7 +27,6 @@ from aegis.envs.registration import ENV_IDS
 from aegis.envs.scenarios import make_scenario
 from aegis.envs.torchrl_env import AegisEnv
 
-
 REPEAT = 3
 
 
