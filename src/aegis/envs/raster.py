@@ -83,10 +83,10 @@ class Rasteriser:
         self._pad = np.array([0, 1, 2, 3] + [3] * (self._k - 4))  # box corners → k vertices
         self._build_ground()
         self._build_prisms()
-        self._sky = [c.sky_mask() for c in self.cameras]
+        sky = [c.sky_mask() for c in self.cameras]
         # with no camera roll the sky is the top rows: paint them, warp only the rows below
-        self._sky_rows = [int(m.all(axis=1).sum()) for m in self._sky]
-        for m, n in zip(self._sky, self._sky_rows, strict=True):
+        self._sky_rows = [int(m.all(axis=1).sum()) for m in sky]
+        for m, n in zip(sky, self._sky_rows, strict=True):
             if m[n:].any() or not m[:n].all():
                 raise ValueError("sky mask is not a band of top rows (camera roll?)")
         self._shift_rows = [
@@ -99,7 +99,6 @@ class Rasteriser:
         self._near_at = (math.inf, math.inf)
         self._near_margin = 0.0
         self._s_reach = self.max_range + self._s_rad
-        self._K = [c.intrinsics for c in self.cameras]
         # rows: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on (u·z, v·z, z)
         self._side = [
             np.array([[1.0, 0.0, 1.0], [-1.0, 0.0, w + 1.0], [0.0, 1.0, 1.0], [0.0, -1.0, h + 1.0]])
