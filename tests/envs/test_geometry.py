@@ -83,3 +83,24 @@ def test_path_corridor_never_rejects_a_point_within_the_radius():
     got = p.maybe_within(pts, 2.45)
     assert got[dist <= 2.45].all()  # conservative: never a false rejection
     assert not got[dist > 3.5].any()  # and tight to within the raster's margin
+
+
+def test_actor_caches_match_their_formulas_through_concat():
+    from aegis.envs.world import Actors
+
+    def box(i, x, yaw):
+        return Actors(
+            ids=[f"a{i}"], cls=np.array([14]), inst=np.array([i]), xy=np.array([[x, 1.0]]),
+            yaw=np.array([yaw]), length=np.array([4.5]), width=np.array([1.8]),
+            height=np.array([1.5]), speed=np.zeros(1),
+        )  # fmt: skip
+
+    a, b = box(1, 0.0, 0.3), box(2, 9.0, -1.0)
+    both = Actors.concat([a, b])
+    np.testing.assert_allclose(
+        both.corners(), box_corners(both.xy, both.yaw, both.length, both.width)
+    )
+    np.testing.assert_allclose(both.foot_radius(), 0.5 * np.hypot(4.5, 1.8))
+    np.testing.assert_allclose(both.bound_radius(), 0.5 * np.sqrt(4.5**2 + 1.8**2 + 1.5**2))
+    with pytest.raises(ValueError, match="unknown Actors cache"):
+        a.prime(radius=np.zeros(1))

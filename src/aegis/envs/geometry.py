@@ -33,10 +33,27 @@ def box_corners(
     """
     # complex form: centre + e^{i·yaw} · (along + i·across), viewed back as (x, y) pairs
     z = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2).view(np.complex128)
-    along = (0.5 * np.asarray(length))[:, None] * CORNER_ALONG
-    offs = along + (0.5j * np.asarray(width))[:, None] * CORNER_ACROSS
-    c = z + np.exp(1j * np.asarray(yaw))[:, None] * offs
+    c = z + np.exp(1j * np.asarray(yaw))[:, None] * corner_offsets(length, width)
     return c.view(np.float64).reshape(-1, 4, 2)
+
+
+def corner_offsets(length: np.ndarray | float, width: np.ndarray | float) -> np.ndarray:
+    """Box corners relative to the centre with the heading along +real, as complex numbers
+    ``(..., 4)`` [m], in :func:`box_corners`' order."""
+    along = (0.5 * np.asarray(length))[..., None] * CORNER_ALONG
+    return along + (0.5j * np.asarray(width))[..., None] * CORNER_ACROSS
+
+
+def bound_radius(
+    length: np.ndarray | float, width: np.ndarray | float, height: np.ndarray | float
+) -> np.ndarray:
+    """Radius [m] of a box's bounding sphere (centre at half height)."""
+    return 0.5 * np.sqrt(np.square(length) + np.square(width) + np.square(height))
+
+
+def foot_radius(length: np.ndarray | float, width: np.ndarray | float) -> np.ndarray:
+    """Radius [m] of a box footprint's circumscribed circle."""
+    return 0.5 * np.hypot(length, width)
 
 
 def _edge_normals(poly: np.ndarray) -> np.ndarray:

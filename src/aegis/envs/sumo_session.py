@@ -11,7 +11,7 @@ import libsumo
 import numpy as np
 
 from aegis.envs import classes as C
-from aegis.envs.geometry import CORNER_ACROSS, CORNER_ALONG
+from aegis.envs.geometry import bound_radius, corner_offsets, foot_radius
 from aegis.envs.towns import TownFiles
 from aegis.envs.world import Actors
 
@@ -52,14 +52,12 @@ class _Info:
     def __post_init__(self) -> None:
         #: (length, width, height, class, instance, bounding-sphere radius, footprint
         #: circle radius) as one row
-        r = math.sqrt(0.25 * (self.length**2 + self.width**2 + self.height**2))
-        rf = 0.5 * math.hypot(self.length, self.width)
+        r = float(bound_radius(self.length, self.width, self.height))
+        rf = float(foot_radius(self.length, self.width))
         self.meta = (self.length, self.width, self.height, float(self.cls), float(self.inst), r, rf)
-        #: footprint corners relative to the centre, heading along +real (same order as
-        #: ``geometry.box_corners``)
-        self.half_length = half_l = 0.5 * self.length
-        half_w = 0.5 * self.width
-        self.corner_offsets = half_l * CORNER_ALONG + 1j * half_w * CORNER_ACROSS
+        self.half_length = 0.5 * self.length
+        #: footprint corners relative to the centre, heading along +real
+        self.corner_offsets = corner_offsets(self.length, self.width)
 
 
 def sumo_yaw(angle_deg: float) -> float:
@@ -303,10 +301,11 @@ class SumoSession:
             height=meta[2],
             speed=m[3],
         )
-        out.__dict__["_corners"] = z.view(np.float64).reshape(-1, 4, 2)
-        out.__dict__["_bound_radius"] = meta[5]
-        out.__dict__["_foot_radius"] = meta[6]
-        return out
+        return out.prime(
+            corners=z.view(np.float64).reshape(-1, 4, 2),
+            bound_radius=meta[5],
+            foot_radius=meta[6],
+        )
 
     def ego_collided(self) -> bool:
         """True when SUMO's own collision list names the ego this step."""

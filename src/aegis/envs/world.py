@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aegis.envs.geometry import box_corners
+from aegis.envs import geometry
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,10 @@ class StaticScene:
     background: int
 
 
+#: per-snapshot values :class:`Actors` computes once (``_name`` in the instance dict)
+_CACHED = ("corners", "bound_radius", "foot_radius")
+
+
 @dataclass
 class Actors:
     """Dynamic boxes as a structure of arrays (length ``A``).
@@ -79,25 +83,39 @@ class Actors:
         """Footprint corners ``(A, 4, 2)`` [m] (computed once per snapshot)."""
         c = self.__dict__.get("_corners")
         if c is None:
-            c = box_corners(self.xy, self.yaw, self.length, self.width)
-            self.__dict__["_corners"] = c
+            c = self._store(
+                "corners", geometry.box_corners(self.xy, self.yaw, self.length, self.width)
+            )
         return c
 
     def bound_radius(self) -> np.ndarray:
         """Radius of each box's bounding sphere ``(A,)`` [m] (centre at half height)."""
         r = self.__dict__.get("_bound_radius")
         if r is None:
-            r = 0.5 * np.sqrt(self.length**2 + self.width**2 + self.height**2)
-            self.__dict__["_bound_radius"] = r
+            r = self._store(
+                "bound_radius", geometry.bound_radius(self.length, self.width, self.height)
+            )
         return r
 
     def foot_radius(self) -> np.ndarray:
         """Radius of each footprint's circumscribed circle ``(A,)`` [m]."""
         r = self.__dict__.get("_foot_radius")
         if r is None:
-            r = 0.5 * np.hypot(self.length, self.width)
-            self.__dict__["_foot_radius"] = r
+            r = self._store("foot_radius", geometry.foot_radius(self.length, self.width))
         return r
+
+    def prime(self, **values: np.ndarray) -> Actors:
+        """Store already computed ``corners``, ``bound_radius`` or ``foot_radius`` (a producer
+        that has them anyway saves the recomputation); returns ``self``."""
+        for name, value in values.items():
+            if name not in _CACHED:
+                raise ValueError(f"unknown Actors cache {name!r}; valid: {list(_CACHED)}")
+            self._store(name, value)
+        return self
+
+    def _store(self, name: str, value: np.ndarray) -> np.ndarray:
+        self.__dict__["_" + name] = value
+        return value
 
     def index(self, actor_id: str) -> int:
         return self.ids.index(actor_id)
@@ -117,10 +135,9 @@ class Actors:
             },
         )
         # carry the per-part caches (static parts keep theirs across steps)
-        out.__dict__["_corners"] = np.concatenate([p.corners() for p in parts])
-        out.__dict__["_bound_radius"] = np.concatenate([p.bound_radius() for p in parts])
-        out.__dict__["_foot_radius"] = np.concatenate([p.foot_radius() for p in parts])
-        return out
+        return out.prime(
+            **{name: np.concatenate([getattr(p, name)() for p in parts]) for name in _CACHED}
+        )
 
 
 @dataclass(frozen=True)
