@@ -117,10 +117,22 @@ def test_camera_validation():
 
 
 def test_camera_projection_is_k_times_r_t():
+    # reference: the camera frame built from its forward / left / up vectors
     for cam in rig("tri") + rig("left30"):
         xy, yaw = np.array([3.0, -7.0]), 0.7
         P, c = cam.projection(xy, yaw)
-        R, c_ref = cam.pose(xy, yaw)
+        a, th = yaw + np.radians(cam.yaw), np.radians(cam.pitch)
+        fwd, left, up = (
+            np.array([np.cos(a), np.sin(a), 0.0]),
+            np.array([-np.sin(a), np.cos(a), 0.0]),
+            np.eye(3)[2],
+        )
+        R = np.stack(
+            [-left, -(np.cos(th) * up - np.sin(th) * fwd), np.cos(th) * fwd + np.sin(th) * up]
+        )
+        c_ref = np.array(
+            [*(xy + cam.forward * np.array([np.cos(yaw), np.sin(yaw)])), cam.mount_height]
+        )
         np.testing.assert_allclose(c, c_ref)
         ref = cam.intrinsics @ np.concatenate([R, -(R @ c_ref)[:, None]], axis=1)
         np.testing.assert_allclose(P, ref, atol=1e-12)

@@ -66,28 +66,11 @@ class CameraSpec:
             self.pitch,
         )
 
-    def pose(self, ego_xy: np.ndarray, ego_yaw: float) -> tuple[np.ndarray, np.ndarray]:
-        """World→camera rotation ``R`` (3×3, rows x right, y down, z forward) and centre ``C``."""
-        yaw = ego_yaw + math.radians(self.yaw)
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        th = math.radians(self.pitch)
-        ct, st = math.cos(th), math.sin(th)
-        # rows: right = (sin, −cos, 0); down = −(−sinθ·forward + cosθ·up);
-        # optical axis = cosθ·forward + sinθ·up (forward = (cos, sin, 0) at the camera yaw)
-        R = np.array([[sy, -cy, 0.0], [st * cy, st * sy, -ct], [ct * cy, ct * sy, st]])
-        c = np.array(
-            [
-                ego_xy[0] + self.forward * math.cos(ego_yaw),
-                ego_xy[1] + self.forward * math.sin(ego_yaw),
-                self.mount_height,
-            ]
-        )
-        return R, c
-
     def projection(self, ego_xy: np.ndarray, ego_yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """Projection ``P = K [R | −R C]`` (3×4: world point → homogeneous pixel
-        (u·z, v·z, z), z the depth [m]) and the camera centre ``C`` [m], in scalar
-        arithmetic (the 3×3 products cost more as numpy calls than they compute)."""
+        (u·z, v·z, z), z the depth [m]) and the camera centre ``C`` [m]; ``R``'s rows are
+        x right, y down, z forward. Scalar arithmetic: the 3×3 products cost more as numpy
+        calls than they compute."""
         yaw = ego_yaw + math.radians(self.yaw)
         cy, sy = math.cos(yaw), math.sin(yaw)
         th = math.radians(self.pitch)
@@ -98,7 +81,9 @@ class CameraSpec:
             float(ego_xy[1]) + (self.forward * math.sin(ey)),
         )
         cz_ = self.mount_height
-        r0 = (sy, -cy, 0.0)  # rows of R, as in pose()
+        # rows of R: right = (sin, −cos, 0); down = −(−sinθ·forward + cosθ·up); optical
+        # axis = cosθ·forward + sinθ·up (forward = (cos, sin, 0) at the camera yaw)
+        r0 = (sy, -cy, 0.0)
         r1 = (st * cy, st * sy, -ct)
         r2 = (ct * cy, ct * sy, st)
         t = [-(r[0] * cx_ + r[1] * cy_ + r[2] * cz_) for r in (r0, r1, r2)]
