@@ -20,7 +20,7 @@ from aegis.envs.geometry import boxes_overlap
 from aegis.envs.raster import Rasteriser
 from aegis.envs.scenarios.base import Scenario
 from aegis.envs.sumo_scene import scene_for
-from aegis.envs.sumo_session import SumoSession, sumo_yaw
+from aegis.envs.sumo_session import MAX_ACTOR_WIDTH, SumoSession, sumo_yaw
 from aegis.envs.world import Actors, EgoState, WorldSnapshot
 
 TTC_MAX = 5.0  # [s] (paper Eq. 4 clips to [0, 5])
@@ -206,8 +206,9 @@ class DrivingCore:
             return DISTANCE_MAX, 0.0
         path = self.scenario.path
         # broad phase: within range, and maybe within the widest lateral threshold of the
-        # path (a raster look-up; most actors drive elsewhere)
-        reach = 0.5 * (ego.width + max(float(a.width.max()), 2.5)) + 0.3
+        # path (a raster look-up; most actors drive elsewhere). The reach is the widest
+        # actor type's unless a scenario's static actor is wider, so one raster serves.
+        reach = 0.5 * (ego.width + max(float(a.width.max()), MAX_ACTOR_WIDTH)) + 0.3
         cand = ((d2 < DISTANCE_MAX**2) & path.maybe_within(a.xy, reach)).nonzero()[0]
         if cand.size == 0:
             return DISTANCE_MAX, 0.0

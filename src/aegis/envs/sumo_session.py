@@ -38,6 +38,8 @@ _TYPE_SIZE = {
     "bus": (11.0, 2.5),
     "ped": (0.5, 0.5),
 }
+#: the widest actor type [m]
+MAX_ACTOR_WIDTH = max(w for _, w in _TYPE_SIZE.values())
 
 
 @dataclass
