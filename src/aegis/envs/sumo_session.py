@@ -94,7 +94,7 @@ class SumoSession:
         self._routes: dict[tuple[str, ...], str] = {}
         self.rng = np.random.default_rng(0)
 
-    def _args(self, seed: int) -> list[str]:
+    def _args(self) -> list[str]:
         return [
             "-n",
             str(self.town.net),
@@ -102,8 +102,8 @@ class SumoSession:
             str(self.town.types),
             "--step-length",
             str(self.step_length),
-            "--seed",
-            str(int(seed) % (2**31)),
+            "--seed",  # fixed: SUMO draws nothing at random here (see below and reset())
+            "0",
             "--collision.action",
             "warn",
             "--collision.check-junctions",
@@ -152,12 +152,12 @@ class SumoSession:
                 "close() that env first, or run each env in its own process (ParallelEnv)"
             )
         if not self._started:
-            libsumo.start(["sumo", *self._args(0)])
+            libsumo.start(["sumo", *self._args()])
             self._started = True
             SumoSession._active = self
             self._routes.clear()
         elif any(info.person for info in self._info.values()):
-            libsumo.load(self._args(0))
+            libsumo.load(self._args())
             self._routes.clear()
         else:
             for vid in libsumo.vehicle.getLoadedIDList():
