@@ -53,8 +53,7 @@ def raw_libsumo(scenario: str, n: int, *, read: bool) -> float:
                     core.reset(i)
                 libsumo.simulationStep()
                 if read:
-                    libsumo.vehicle.getSubscriptionResults("ego")
-                    core.sim.actors()
+                    core.sim.read()
 
         return _timeit(run, n)
     finally:

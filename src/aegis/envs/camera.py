@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -37,10 +38,10 @@ class CameraSpec:
         if not 10.0 <= self.hfov <= 170.0:
             raise ValueError(f"hfov must be in [10, 170] deg, got {self.hfov!r}")
 
-    @property
+    @cached_property
     def focal(self) -> float:
         """Focal length [px] (square pixels)."""
-        return 0.5 * self.width / np.tan(np.radians(self.hfov) / 2.0)
+        return float(0.5 * self.width / np.tan(np.radians(self.hfov) / 2.0))
 
     @property
     def intrinsics(self) -> np.ndarray:

@@ -108,6 +108,7 @@ class DrivingCore:
         self.render_attention = True
         self.fixed_action = fixed_action
         self.static = scenario.static_actors()
+        self._widest = MAX_ACTOR_WIDTH  # [m] of any actor, static ones included
         self.world: WorldSnapshot | None = None
         self.info = StepInfo()
         self.steps = 0
@@ -122,10 +123,11 @@ class DrivingCore:
         self.sim.reset(int(rng.integers(0, 2**31 - 1)))
         self.scenario.populate(self.sim, rng)
         self.static = self.scenario.static_actors()
+        self._widest = max([MAX_ACTOR_WIDTH, *self.static.width.tolist()])
         self.sim.step()
         self.steps = 0
         self._read_world()
-        self._odo0 = float(self.sim.ego_state()[libsumo.VAR_DISTANCE])
+        self._odo0 = self._travelled
         self.info = self._measure(collided=False)
         return self._observe(), self.info.as_dict()
 
@@ -168,13 +170,12 @@ class DrivingCore:
 
     # ------------------------------------------------------------------ internals
     def _read_world(self) -> None:
-        res = self.sim.ego_state()
+        res, actors = self.sim.read()
         yaw = sumo_yaw(res[libsumo.VAR_ANGLE])
         fx, fy = res[libsumo.VAR_POSITION]
         length, width = 4.5, 1.8
         xy = np.array((fx - 0.5 * length * math.cos(yaw), fy - 0.5 * length * math.sin(yaw)))
         ego = EgoState(xy, yaw, float(res[libsumo.VAR_SPEED]), length, width)
-        actors = self.sim.actors()
         if len(self.static):
             actors = Actors.concat([actors, self.static])
         self.world = WorldSnapshot(self.sim.time, ego, actors)
@@ -206,24 +207,27 @@ class DrivingCore:
             return DISTANCE_MAX, 0.0
         path = self.scenario.path
         # broad phase: within range, and maybe within the widest lateral threshold of the
-        # path (a raster look-up; most actors drive elsewhere). The reach is the widest
-        # actor type's unless a scenario's static actor is wider, so one raster serves.
-        reach = 0.5 * (ego.width + max(float(a.width.max()), MAX_ACTOR_WIDTH)) + 0.3
+        # path (a raster look-up; most actors drive elsewhere). The reach is the widest actor
+        # type's unless a scenario's static actor is wider, so one raster serves.
+        reach = 0.5 * (ego.width + self._widest) + 0.3
         cand = ((d2 < DISTANCE_MAX**2) & path.maybe_within(a.xy, reach)).nonzero()[0]
         if cand.size == 0:
             return DISTANCE_MAX, 0.0
-        xy, wid, lng = a.xy[cand], a.width[cand], a.length[cand]
-        s, d = path.project(xy)
-        ahead = s - self._s_ego
-        inpath = (np.abs(d) < 0.5 * (ego.width + wid) + 0.3) & (np.abs(ahead - 50.0) < 50.0)
-        if not inpath.any():
+        s, d = path.project(a.xy[cand])
+        # the few candidates one by one: Python floats beat a dozen array operations here
+        best, lead, s_lead = math.inf, -1, 0.0
+        half_w, half_l = 0.5 * ego.width, 0.5 * ego.length
+        for j, sj, dj in zip(cand.tolist(), s.tolist(), d.tolist(), strict=True):
+            ahead = sj - self._s_ego
+            if abs(dj) < half_w + 0.5 * a.width[j] + 0.3 and abs(ahead - 50.0) < 50.0:
+                gap = ahead - (half_l + 0.5 * a.length[j])
+                if gap < best:
+                    best, lead, s_lead = gap, j, sj
+        if lead < 0:
             return DISTANCE_MAX, 0.0
-        gaps = np.where(inpath, ahead - 0.5 * (ego.length + lng), np.inf)
-        k = int(gaps.argmin())
-        j = int(cand[k])
-        self.lead_index = j
-        v_front = a.speed[j] * math.cos(a.yaw[j] - path.heading_at(float(s[k])))
-        return float(max(gaps[k], 0.0)), float(ego.speed - v_front)
+        self.lead_index = lead
+        v_front = a.speed[lead] * math.cos(a.yaw[lead] - path.heading_at(s_lead))
+        return float(max(best, 0.0)), float(ego.speed - v_front)
 
     def _measure(self, *, collided: bool) -> StepInfo:
         ego, a = self.world.ego, self.world.actors

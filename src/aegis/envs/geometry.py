@@ -123,8 +123,8 @@ class Path:
 
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points."""
-        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        w = (xy[:, 0] + 1j * xy[:, 1])[:, None] - self._ca  # (P, S) offsets from starts
+        xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+        w = xy.view(np.complex128) - self._ca  # (P, S) offsets from the segment starts
         t = (w * self._cabn).real
         np.maximum(t, 0.0, out=t)
         np.minimum(t, 1.0, out=t)
@@ -145,12 +145,12 @@ class Path:
         grid = self._corridors.get(radius)
         if grid is None:
             grid = self._corridors[radius] = self._corridor(float(radius))
-        img, lo, inv_res, top = grid
-        ij = ((np.asarray(xy, dtype=np.float64).reshape(-1, 2) - lo) * inv_res).astype(np.intp)
+        inside, lo, inv_res, top, strides = grid
+        ij = ((np.asarray(xy, dtype=np.float64) - lo) * inv_res).astype(np.intp)
         # points off the raster go to its border cells, which the margin leaves empty
         np.maximum(ij, 0, out=ij)
         np.minimum(ij, top, out=ij)
-        return img[ij[:, 1], ij[:, 0]] > 0
+        return inside[ij.reshape(-1, 2) @ strides]
 
     def _corridor(self, radius: float, res: float = 0.25) -> tuple[np.ndarray, ...]:
         import cv2
@@ -163,7 +163,8 @@ class Path:
         pts = np.round(((self.points - lo) / res - 0.5) * 16).astype(np.int32)
         thick = 2 * int(np.ceil(radius / res + 2.0)) + 1
         cv2.polylines(img, [pts], False, 1, thickness=thick, lineType=cv2.LINE_8, shift=4)
-        return img, lo, 1.0 / res, np.array([w - 1, h - 1])
+        # flat cell index of (column, row) = column + row · width
+        return img.ravel() > 0, lo, 1.0 / res, np.array([w - 1, h - 1]), np.array([1, w])
 
     def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
         """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``

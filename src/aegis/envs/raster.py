@@ -23,6 +23,13 @@ from aegis.envs.world import Actors, EgoState, StaticScene
 _MAX_K = 8  # most footprint vertices of a prism
 _SHIFT = 4  # sub-pixel bits for cv2 polygon filling
 _NEAR = 0.05  # near plane [m]
+#: whole objects whose image reaches farther out than this many image sizes are clipped
+#: before filling (OpenCV's fill time grows with a polygon's extent: 1.1 µs for a quad
+#: reaching 200 px out of a 45×80 image, 1.7 µs at 1,000 px, 8 µs at 10,000 px)
+_FAR = 8
+#: rows of the object records: bounding-sphere centre (x, y, z) [m], 1 (homogeneous),
+#: radius [m], class id, instance id
+_X, _Y, _Z, _ONE, _R, _CLS, _INST = range(7)
 
 
 def _pad_footprint(fp: np.ndarray, k: int) -> np.ndarray:
@@ -80,7 +87,8 @@ class Rasteriser:
         # vertices per footprint after padding: boxes have 4, the town's prisms up to 8
         self._k = max([4] + [len(pr.footprint) for pr in scene.prisms])
         self._e0, self._e1 = _edge_index(self._k)
-        self._pad = np.array([0, 1, 2, 3] + [3] * (self._k - 4))  # box corners → k vertices
+        # box corners → the k vertices of the bottom ring, then of the top ring
+        self._ring = np.tile([0, 1, 2, 3] + [3] * (self._k - 4), 2)
         self._build_ground()
         self._build_prisms()
         sky = [c.sky_mask() for c in self.cameras]
@@ -99,13 +107,24 @@ class Rasteriser:
         self._near_at = (math.inf, math.inf)
         self._near_margin = 0.0
         self._s_reach = self.max_range + self._s_rad
-        # rows: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on (u·z, v·z, z)
+        # rows 0–3: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on
+        # (u·z, v·z, z); rows 4–6: (u·z, v·z, z) itself — one product gives both
         self._side = [
-            np.array([[1.0, 0.0, 1.0], [-1.0, 0.0, w + 1.0], [0.0, 1.0, 1.0], [0.0, -1.0, h + 1.0]])
+            np.array(
+                [
+                    [1.0, 0.0, 1.0],
+                    [-1.0, 0.0, w + 1.0],
+                    [0.0, 1.0, 1.0],
+                    [0.0, -1.0, h + 1.0],
+                    [1.0, 0.0, 0.0],
+                    [0.0, 1.0, 0.0],
+                    [0.0, 0.0, 1.0],
+                ]
+            )
             for w, h in ((cam.width, cam.height) for cam in self.cameras)
         ]
         self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
-        self._guard16 = [int(g) << _SHIFT for g in self._guard]  # in fixed point
+        self._far = [float(_FAR * max(c.width, c.height)) for c in self.cameras]
         self._band = [
             np.array(
                 [[-g, -g], [c.width + g, -g], [c.width + g, c.height + g], [-g, c.height + g]],
@@ -162,7 +181,17 @@ class Rasteriser:
         )
         zmid = self._s_z.mean(axis=1)
         r3 = np.sqrt(self._s_rad**2 + (0.5 * (self._s_z[:, 1] - self._s_z[:, 0])) ** 2)
-        self._s_sph = np.stack([self._s_ctr[:, 0], self._s_ctr[:, 1], zmid, r3]).reshape(4, -1)
+        self._s_rec = np.stack(
+            [
+                self._s_ctr[:, 0],
+                self._s_ctr[:, 1],
+                zmid,
+                np.ones(len(prisms)),
+                r3,
+                self._s_cls.astype(np.float64),
+                np.zeros(len(prisms)),
+            ]
+        ).reshape(7, -1)
 
     @staticmethod
     def _extrude(foot: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -176,11 +205,10 @@ class Rasteriser:
         return out
 
     # ------------------------------------------------------------------ per frame
-    def _gather(self, ego: EgoState, actors: Actors) -> tuple[np.ndarray, ...]:
-        """Homogeneous vertices ``(4, 2K, N)``, classes, instances and bounding spheres
-        ``(4, N)`` (x, y, z, radius) of the static prisms within range followed by the
-        actors' boxes (views of reused buffers: the static part is copied only when the set
-        in range changes)."""
+    def _gather(self, ego: EgoState, actors: Actors) -> tuple[np.ndarray, np.ndarray]:
+        """Homogeneous vertices ``(4, 2K, N)`` and records ``(7, N)`` (rows ``_X`` …
+        ``_INST``) of the static prisms within range followed by the actors' boxes (views of
+        reused buffers: the static part is copied only when the set in range changes)."""
         na = len(actors)
         ex, ey = float(ego.xy[0]), float(ego.xy[1])
         if (
@@ -200,30 +228,25 @@ class Rasteriser:
                 self._buf_verts = np.ones((4, 2 * self._k, cap))
                 self._buf_verts[2, : self._k] = 0.0  # actors' bottom z
                 self._buf_verts[..., :ns] = self._s_verts[..., near]
-                self._buf_cls = np.zeros(cap, np.int64)
-                self._buf_cls[:ns] = self._s_cls[near]
-                self._buf_inst = np.zeros(cap, np.int64)
-                self._buf_sph = np.zeros((4, cap))
-                self._buf_sph[:, :ns] = self._s_sph[:, near]
+                self._buf_rec = np.ones((7, cap))
+                self._buf_rec[:, :ns] = self._s_rec[:, near]
                 self._ns = ns
         ns = self._ns
         n = ns + na
         if na:
             v = self._buf_verts[..., ns:n]
-            foot = actors.corners().T  # (2, 4, A)
-            if self._k > 4:
-                foot = foot[:, self._pad]
-            v[:2, : self._k] = foot  # bottom z stays 0, w stays 1 from the allocation
-            v[:2, self._k :] = foot
-            v[2, self._k :] = actors.height
-            self._buf_cls[ns:n] = actors.cls
-            self._buf_inst[ns:n] = actors.inst
-            sph = self._buf_sph[:, ns:n]
-            sph[:2] = actors.xy.T
-            sph[2] = 0.5 * actors.height
-            sph[3] = actors.bound_radius()
-        verts = self._buf_verts if n == self._buf_verts.shape[2] else self._buf_verts[..., :n]
-        return verts, self._buf_cls[:n], self._buf_inst[:n], self._buf_sph[:, :n]
+            # both rings of the k footprint vertices (the boxes' 4 corners, padded)
+            v[:2] = actors.corners().T[:, self._ring]
+            v[2, self._k :] = actors.height  # bottom z stays 0, w stays 1 from the allocation
+            rec = self._buf_rec[:, ns:n]
+            rec[:2] = actors.xy.T
+            rec[_Z] = 0.5 * actors.height
+            rec[_R] = actors.bound_radius()
+            rec[_CLS] = actors.cls
+            rec[_INST] = actors.inst
+        if n == self._buf_verts.shape[2]:
+            return self._buf_verts, self._buf_rec
+        return self._buf_verts[..., :n], self._buf_rec[:, :n]
 
     def render(
         self, ego: EgoState, actors: Actors, *, instance: bool = False
@@ -238,25 +261,14 @@ class Rasteriser:
         Returns:
             class ids ``(n_cams, H, W)`` uint8, and with ``instance`` an int32 array alike.
         """
-        verts, cls, inst, sph = self._gather(ego, actors)
+        verts, rec = self._gather(ego, actors)
         cam0 = self.cameras[0]
         out = np.empty((len(self.cameras), cam0.height, cam0.width), np.uint8)
         out_i = np.zeros(out.shape, np.int32) if instance else None
         for k, cam in enumerate(self.cameras):
             P, c = cam.projection(ego.xy, ego.yaw)
             self._ground(k, cam, P, out[k])
-            self._objects(
-                k,
-                cam,
-                P,
-                c,
-                verts,
-                cls,
-                inst,
-                out[k],
-                None if out_i is None else out_i[k],
-                sph,
-            )
+            self._objects(k, cam, P, c, verts, rec, out[k], None if out_i is None else out_i[k])
         return (out, out_i) if instance else out
 
     def _ground(self, k: int, cam: CameraSpec, P: np.ndarray, dst: np.ndarray) -> None:
@@ -283,11 +295,9 @@ class Rasteriser:
         P: np.ndarray,
         c: np.ndarray,
         verts: np.ndarray,
-        cls: np.ndarray,
-        inst: np.ndarray,
+        rec: np.ndarray,
         dst: np.ndarray,
         dst_i: np.ndarray | None,
-        sph: np.ndarray,
     ) -> None:
         n = verts.shape[2]
         if n == 0:
@@ -296,36 +306,35 @@ class Rasteriser:
         # behind the near plane or outside one side plane (homogeneous image coordinates
         # (u·z, v·z, z) = K [R | t] X make the side planes linear); objects whose bounding
         # sphere is under half a pixel are skipped
-        V = verts.reshape(4, -1)  # homogeneous (X, Y, Z, 1)
-        side = ((self._side[k] @ P) @ V).reshape(4, 2 * self._k, n).max(axis=1).min(axis=0)
-        hv = (P @ V).reshape(3, 2 * self._k, n)
+        hs = ((self._side[k] @ P) @ verts.reshape(4, -1)).reshape(7, 2 * self._k, n)
+        side = hs[:4].max(axis=1).min(axis=0)
+        hv = hs[4:]
         z = hv[2]
         zmax, zmin = z.max(axis=0), z.min(axis=0)
-        zc = P[2, :3] @ sph[:3] + P[2, 3]  # depth of the sphere centres [m]
+        zc = P[2] @ rec[:4]  # depth of the sphere centres [m]
         keep = (side >= 0.0) & (zmax > _NEAR)
-        keep &= (2.0 * cam.focal) * sph[3] >= np.maximum(zc, _NEAR)
+        keep &= (2.0 * cam.focal) * rec[_R] >= np.maximum(zc, _NEAR)
         idx = keep.nonzero()[0]
         if idx.size == 0:
             return
-        ctr, cls, inst = sph[:2, idx], cls[idx], inst[idx]
+        rec = rec[:, idx]
         h = hv[..., idx]
         whole = zmin[idx] > _NEAR
         every = bool(whole.all())
         iw = None if every else whole.nonzero()[0]
         q = h if every else h[..., iw]
         uvf = q[:2] / q[2]  # (2, 2K, m)
-        uv = (uvf * float(1 << _SHIFT)).astype(np.int32)
-        uv = np.ascontiguousarray(uv.transpose(2, 1, 0))  # (m, 2K, 2) for OpenCV
-        # convex image polygon of each object in front of the near plane, fixed point
-        hull = cv2.convexHull
-        poly_w = [hull(p) for p in uv]
+        # fixed point, (m, 2K, 2) for OpenCV
+        uv = np.ascontiguousarray((uvf * float(1 << _SHIFT)).transpose(2, 1, 0), dtype=np.int32)
+        # convex image polygon of each object in front of the near plane
+        poly_w = list(map(cv2.convexHull, uv))
         if uv.shape[0]:
             # polygons reaching far outside the image are slow to fill: clip them exactly
-            far = np.abs(uv.reshape(uv.shape[0], -1)).max(axis=1) > self._guard16[k]
+            far = np.abs(uvf).max(axis=(0, 1)) > self._far[k]
             for j in far.nonzero()[0].tolist():
                 poly_w[j] = self._clip_poly(uvf[:, :, j].T, k)
         if every:
-            self._paint(poly_w, ctr, c, cls, inst, dst, dst_i)
+            self._paint(poly_w, rec, c, dst, dst_i)
             return
         polys: list[np.ndarray | None] = [None] * idx.size
         for i, pts in zip(iw.tolist(), poly_w, strict=True):
@@ -335,25 +344,24 @@ class Rasteriser:
             q = self._clip_near(h[:, :, i])
             if q.shape[1] >= 3:
                 polys[i] = self._clip_poly((q[:2] / q[2]).T, k)
-        self._paint(polys, ctr, c, cls, inst, dst, dst_i)
+        self._paint(polys, rec, c, dst, dst_i)
 
     @staticmethod
     def _paint(
         polys: list[np.ndarray | None],
-        ctr: np.ndarray,
+        rec: np.ndarray,
         c: np.ndarray,
-        cls: np.ndarray,
-        inst: np.ndarray,
         dst: np.ndarray,
         dst_i: np.ndarray | None,
     ) -> None:
-        """Fill the polygons far → near (``ctr``: ``(2, n)`` footprint centres [m], ``c``:
-        camera centre [m]), one convex fill per convex polygon. (One fillPoly call for several
-        polygons would be fewer calls, but OpenCV fills the polygons of one call even-odd:
-        where two same-class objects overlapped, the overlap stayed unpainted.)"""
-        dist = ((ctr - c[:2, None]) ** 2).sum(axis=0)
+        """Fill the polygons far → near (by the distance of each record's footprint centre
+        to the camera centre ``c`` [m]), one convex fill per convex polygon. (One fillPoly
+        call for several polygons would be fewer calls, but OpenCV fills the polygons of one
+        call even-odd: where two same-class objects overlapped, the overlap stayed
+        unpainted.)"""
+        dist = ((rec[:2] - c[:2, None]) ** 2).sum(axis=0)
         order = (-dist).argsort(kind="stable").tolist()
-        cls_l = cls.tolist()
+        cls_l = rec[_CLS].tolist()
         fill, line = cv2.fillConvexPoly, cv2.LINE_8
         if dst_i is None:
             for j in order:
@@ -361,7 +369,7 @@ class Rasteriser:
                 if pts is not None:
                     fill(dst, pts, cls_l[j], line, _SHIFT)
             return
-        inst_l = inst.tolist()
+        inst_l = rec[_INST].tolist()
         for j in order:
             pts = polys[j]
             if pts is not None:

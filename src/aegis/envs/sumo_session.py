@@ -252,16 +252,17 @@ class SumoSession:
         self.time += self.step_length
 
     # ------------------------------------------------------------------ state
-    def ego_state(self) -> dict[int, object]:
-        res = libsumo.vehicle.getSubscriptionResults("ego")
-        if not res:
-            raise RuntimeError("the ego vehicle is not in the simulation (not inserted or gone)")
-        return res
-
-    def actors(self) -> Actors:
-        """All subscribed vehicles and persons except the ego, as centred boxes (with their
-        footprint corners, which the renderer and the collision test both need)."""
+    def read(self) -> tuple[dict[int, object], Actors]:
+        """This step's subscription results of the ego and all other actors as centred
+        boxes (with their footprint corners, which the renderer and the collision test both
+        need), from one read of SUMO's vehicle subscriptions."""
         veh = libsumo.vehicle.getAllSubscriptionResults()
+        ego = veh.get("ego")
+        if not ego:
+            raise RuntimeError("the ego vehicle is not in the simulation (not inserted or gone)")
+        return ego, self._actors(veh)
+
+    def _actors(self, veh: dict[str, dict[int, object]]) -> Actors:
         per = libsumo.person.getAllSubscriptionResults()
         ids, rows, offs, meta = [], [], [], []
         P, A, V = libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED
