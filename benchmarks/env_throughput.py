@@ -53,7 +53,8 @@ def raw_libsumo(scenario: str, n: int, *, read: bool) -> float:
                     core.reset(i)
                 libsumo.simulationStep()
                 if read:
-                    core.sim.read()
+                    libsumo.vehicle.getAllSubscriptionResults()
+                    libsumo.person.getAllSubscriptionResults()
 
         return _timeit(run, n)
     finally:

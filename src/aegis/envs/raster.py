@@ -42,14 +42,11 @@ def _pad_footprint(fp: np.ndarray, k: int) -> np.ndarray:
     return fp
 
 
-def _edge_index(k: int) -> tuple[np.ndarray, np.ndarray]:
+def _edge_index(k: int) -> list[tuple[int, int]]:
     """Vertex pairs of a prism's ``3k`` edges (bottom ring, top ring, verticals)."""
-    i = np.arange(k)
-    bottom = np.stack([i, (i + 1) % k], axis=1)
-    top = bottom + k
-    vert = np.stack([i, i + k], axis=1)
-    e = np.concatenate([bottom, top, vert])
-    return e[:, 0], e[:, 1]
+    bottom = [(i, (i + 1) % k) for i in range(k)]
+    top = [(a + k, b + k) for a, b in bottom]
+    return bottom + top + [(i, i + k) for i in range(k)]
 
 
 class Rasteriser:
@@ -86,7 +83,7 @@ class Rasteriser:
         self.res = float(bev_resolution)
         # vertices per footprint after padding: boxes have 4, the town's prisms up to 8
         self._k = max([4] + [len(pr.footprint) for pr in scene.prisms])
-        self._e0, self._e1 = _edge_index(self._k)
+        self._edges = _edge_index(self._k)
         # box corners → the k vertices of the bottom ring, then of the top ring
         self._ring = np.tile([0, 1, 2, 3] + [3] * (self._k - 4), 2)
         self._build_ground()
@@ -107,8 +104,9 @@ class Rasteriser:
         self._near_at = (math.inf, math.inf)
         self._near_margin = 0.0
         self._s_reach = self.max_range + self._s_rad
-        # rows 0–3: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) as ≥ 0 tests on
-        # (u·z, v·z, z); rows 4–6: (u·z, v·z, z) itself — one product gives both
+        # rows 0–3: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) and row 4: z ≥ near as
+        # ≥ 0 tests on (u·z, v·z, z) (the near plane's offset is added per frame); rows 5–7:
+        # (u·z, v·z, z) itself — one product gives all
         self._side = [
             np.array(
                 [
@@ -116,6 +114,7 @@ class Rasteriser:
                     [-1.0, 0.0, w + 1.0],
                     [0.0, 1.0, 1.0],
                     [0.0, -1.0, h + 1.0],
+                    [0.0, 0.0, 1.0],
                     [1.0, 0.0, 0.0],
                     [0.0, 1.0, 0.0],
                     [0.0, 0.0, 1.0],
@@ -123,6 +122,9 @@ class Rasteriser:
             )
             for w, h in ((cam.width, cam.height) for cam in self.cameras)
         ]
+        # size test per object: depth of the sphere centre − 2·focal·radius ≤ 0 (the
+        # sphere spans at least half a pixel), as one row on the records' first five rows
+        self._size_row = [np.array([0.0, 0.0, 0.0, 0.0, -2.0 * c.focal]) for c in self.cameras]
         self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
         self._far = [float(_FAR * max(c.width, c.height)) for c in self.cameras]
         self._band = [
@@ -268,7 +270,7 @@ class Rasteriser:
         for k, cam in enumerate(self.cameras):
             P, c = cam.projection(ego.xy, ego.yaw)
             self._ground(k, cam, P, out[k])
-            self._objects(k, cam, P, c, verts, rec, out[k], None if out_i is None else out_i[k])
+            self._objects(k, P, c, verts, rec, out[k], None if out_i is None else out_i[k])
         return (out, out_i) if instance else out
 
     def _ground(self, k: int, cam: CameraSpec, P: np.ndarray, dst: np.ndarray) -> None:
@@ -291,7 +293,6 @@ class Rasteriser:
     def _objects(
         self,
         k: int,
-        cam: CameraSpec,
         P: np.ndarray,
         c: np.ndarray,
         verts: np.ndarray,
@@ -305,15 +306,16 @@ class Rasteriser:
         # exact frustum cull on the vertices: an object is out when all its vertices lie
         # behind the near plane or outside one side plane (homogeneous image coordinates
         # (u·z, v·z, z) = K [R | t] X make the side planes linear); objects whose bounding
-        # sphere is under half a pixel are skipped
-        hs = ((self._side[k] @ P) @ verts.reshape(4, -1)).reshape(7, 2 * self._k, n)
-        side = hs[:4].max(axis=1).min(axis=0)
-        hv = hs[4:]
-        z = hv[2]
-        zmax, zmin = z.max(axis=0), z.min(axis=0)
-        zc = P[2] @ rec[:4]  # depth of the sphere centres [m]
-        keep = (side >= 0.0) & (zmax > _NEAR)
-        keep &= (2.0 * cam.focal) * rec[_R] >= np.maximum(zc, _NEAR)
+        # sphere spans under half a pixel (2·f·r < depth of its centre) are skipped
+        m = self._side[k] @ P
+        m[4, 3] -= _NEAR
+        hs = (m @ verts.reshape(4, -1)).reshape(8, 2 * self._k, n)
+        keep = hs[:5].max(axis=1).min(axis=0) >= 0.0
+        hv = hs[5:]
+        zmin = hv[2].min(axis=0)
+        size = self._size_row[k]
+        size[:4] = P[2]  # depth row of the projection
+        keep &= size @ rec[:5] <= 0.0
         idx = keep.nonzero()[0]
         if idx.size == 0:
             return
@@ -330,7 +332,7 @@ class Rasteriser:
         poly_w = list(map(cv2.convexHull, uv))
         if uv.shape[0]:
             # polygons reaching far outside the image are slow to fill: clip them exactly
-            far = np.abs(uvf).max(axis=(0, 1)) > self._far[k]
+            far = np.abs(uvf).reshape(-1, uv.shape[0]).max(axis=0) > self._far[k]
             for j in far.nonzero()[0].tolist():
                 poly_w[j] = self._clip_poly(uvf[:, :, j].T, k)
         if every:
@@ -341,9 +343,9 @@ class Rasteriser:
             polys[i] = pts
         # near-plane-straddling objects: clip, then project
         for i in (~whole).nonzero()[0].tolist():
-            q = self._clip_near(h[:, :, i])
-            if q.shape[1] >= 3:
-                polys[i] = self._clip_poly((q[:2] / q[2]).T, k)
+            uv_i = self._clip_near(h[:, :, i])
+            if uv_i.shape[0] >= 3:
+                polys[i] = self._clip_poly(uv_i, k)
         self._paint(polys, rec, c, dst, dst_i)
 
     @staticmethod
@@ -388,17 +390,19 @@ class Rasteriser:
         return (clipped.reshape(-1, 2) * (1 << _SHIFT)).astype(np.int32)
 
     def _clip_near(self, h: np.ndarray) -> np.ndarray:
-        """A prism's vertices in front of the near plane plus its edges' crossings of it,
-        ``(3, m)``, from its ``(3, 2K)`` homogeneous image coordinates (u·z, v·z, z): they
-        are linear in the camera-frame point, so the edges are clipped there directly."""
-        z = h[2]
-        za, zb = z[self._e0], z[self._e1]
-        cross = ((za - _NEAR) * (zb - _NEAR) < 0).nonzero()[0]
-        a, b = h[:, self._e0[cross]], h[:, self._e1[cross]]
-        t = (_NEAR - a[2]) / (b[2] - a[2])
-        q = np.concatenate([h[:, z > _NEAR], a + t * (b - a)], axis=1)
-        np.maximum(q[2], _NEAR, out=q[2])
-        return q
+        """Image points ``(m, 2)`` [px] of a prism's vertices in front of the near plane and
+        of its edges' crossings of it, from its ``(3, 2K)`` homogeneous image coordinates
+        (u·z, v·z, z): they are linear in the camera-frame point, so the edges are clipped
+        there directly. (Python floats: one prism's dozen edges are too few for arrays.)"""
+        x, y, z = h.tolist()
+        pts = [(x[i] / z[i], y[i] / z[i]) for i in range(len(z)) if z[i] > _NEAR]
+        for a, b in self._edges:
+            za, zb = z[a], z[b]
+            if (za - _NEAR) * (zb - _NEAR) < 0:
+                t = (_NEAR - za) / (zb - za)
+                w = max(za + t * (zb - za), _NEAR)
+                pts.append(((x[a] + t * (x[b] - x[a])) / w, (y[a] + t * (y[b] - y[a])) / w))
+        return np.array(pts).reshape(-1, 2)
 
     # ------------------------------------------------------------------ debug view
     def bev(
