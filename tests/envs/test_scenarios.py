@@ -68,6 +68,11 @@ def test_scripted_driver_succeeds_in_most_cases(core_factory, name, town):
 
 def test_left_turn_is_dangerous(core_factory):
     core = core_factory("left_turn")
+    # no pedestrians: SUMO skips its junction collision check, so the crashes in the
+    # junction counted here come from the env's own footprint test
+    assert not core.sim.junction_collisions
+    assert core_factory("dos1", case=0).sim.junction_collisions
+    core = core_factory("left_turn")
     results = [_episode(core, lambda c: 1.0, seed) for seed in range(8)]
     assert sum(r["collision"] for r in results) >= 4
 

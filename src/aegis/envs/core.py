@@ -95,7 +95,11 @@ class DrivingCore:
         self.action_repeat = action_repeat
         self.scenario = scenario
         self.cfg = scenario.config
-        self.sim = SumoSession(scenario.files, step_length=self.cfg["step_length"])
+        self.sim = SumoSession(
+            scenario.files,
+            step_length=self.cfg["step_length"],
+            junction_collisions=scenario.pedestrians,
+        )
         scene = scene_for(scenario.files)
         self.cameras: list[CameraSpec] = rig(scenario.rig, width=size[1], height=size[0])
         self.raster = Rasteriser(scene, self.cameras)

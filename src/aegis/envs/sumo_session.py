@@ -77,15 +77,21 @@ class SumoSession:
     Args:
         town: built town files.
         step_length: simulation step [s].
+        junction_collisions: let SUMO also check collisions inside junctions — needed to
+            see pedestrians hit on crossings, and ~3 % of an env step; without it the env's
+            footprint test still finds vehicles colliding there.
     """
 
     _active: ClassVar[SumoSession | None] = None
 
-    def __init__(self, town: TownFiles, *, step_length: float = 0.1) -> None:
+    def __init__(
+        self, town: TownFiles, *, step_length: float = 0.1, junction_collisions: bool = True
+    ) -> None:
         if step_length <= 0:
             raise ValueError(f"step_length must be > 0 s, got {step_length!r}")
         self.town = town
         self.step_length = float(step_length)
+        self.junction_collisions = bool(junction_collisions)
         self._started = False
         self._info: dict[str, _Info] = {}
         self._scripted_speed: dict[str, float] = {}
@@ -107,7 +113,7 @@ class SumoSession:
             "--collision.action",
             "warn",
             "--collision.check-junctions",
-            "true",
+            str(self.junction_collisions).lower(),
             "--collision.mingap-factor",
             "0",
             "--time-to-teleport",

@@ -84,6 +84,9 @@ class Scenario(ABC):
     family: ClassVar[str]
     rig: ClassVar[str]
     n_cases: ClassVar[int] = 0
+    #: the scenario puts pedestrians on the road (SUMO then also checks collisions inside
+    #: junctions, where it sees pedestrians hit on crossings)
+    pedestrians: ClassVar[bool] = False
 
     def __init__(
         self, *, town: str = "train", case: int | None = None, config: dict[str, Any] | None = None

@@ -200,6 +200,8 @@ class PedestrianDOS(DOSScenario):
     """A DOS scenario whose hidden actor is a pedestrian crossing at the mid-block crossing
     ``M``: subclasses say where it starts (:meth:`walk_start`)."""
 
+    pedestrians = True
+
     def walk_start(self) -> tuple[str, float, bool]:
         """(sidewalk edge, position on it [m], whether it starts on the east side)."""
         raise NotImplementedError
