@@ -239,7 +239,7 @@ class DrivingCore:
         d2 = None
         if len(a):
             dxy = a.xy - ego.xy
-            d2 = (dxy * dxy).sum(axis=1)
+            d2 = np.add.reduce(dxy * dxy, axis=1)  # (the ufunc skips .sum()'s Python layer)
         if d2 is not None and not hit:
             # broad phase on bounding circles, then the separating-axis test
             r = a.foot_radius() + 0.5 * math.hypot(ego.length, ego.width)

@@ -82,8 +82,10 @@ def boxes_overlap(box: np.ndarray, others: np.ndarray) -> np.ndarray:
     )
     pa = axes @ box.T  # (N, 4 axes, 4 corners)
     pb = axes @ others.transpose(0, 2, 1)
-    separated = (pa.max(axis=2) < pb.min(axis=2)) | (pb.max(axis=2) < pa.min(axis=2))
-    return ~separated.any(axis=1)
+    # (ufunc reductions: ndarray.max() and friends add a Python layer as costly as these)
+    amax, amin = np.maximum.reduce, np.minimum.reduce
+    separated = (amax(pa, axis=2) < amin(pb, axis=2)) | (amax(pb, axis=2) < amin(pa, axis=2))
+    return ~np.logical_or.reduce(separated, axis=1)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,14 @@ _FAR = 8
 #: rows of the object records: bounding-sphere centre (x, y, z) [m], 1 (homogeneous),
 #: radius [m], class id, instance id
 _X, _Y, _Z, _ONE, _R, _CLS, _INST = range(7)
+# reductions as ufunc methods: ``ndarray.max()`` and friends go through a Python wrapper,
+# which costs about as much as the reduction of these small arrays itself
+_max, _min, _sum, _all = (
+    np.maximum.reduce,
+    np.minimum.reduce,
+    np.add.reduce,
+    np.logical_and.reduce,
+)
 
 
 def _pad_footprint(fp: np.ndarray, k: int) -> np.ndarray:
@@ -219,10 +227,10 @@ class Rasteriser:
         ):
             # which prisms are in range can only change once the ego has moved farther than
             # the smallest |distance − reach| of the last check: until then it is reused
-            d = np.sqrt(((self._s_ctr - ego.xy) ** 2).sum(axis=1)) - self._s_reach
+            d = np.sqrt(_sum((self._s_ctr - ego.xy) ** 2, axis=1)) - self._s_reach
             near = (d < 0.0).nonzero()[0]
             self._near_at = (ex, ey)
-            self._near_margin = float(np.abs(d).min(initial=np.inf))
+            self._near_margin = float(_min(np.abs(d), initial=np.inf))
             key = near.tobytes()
             if key != self._near_key or na > self._buf_verts.shape[2] - near.size:
                 self._near_key, ns = key, near.size
@@ -310,9 +318,9 @@ class Rasteriser:
         m = self._side[k] @ P
         m[4, 3] -= _NEAR
         hs = (m @ verts.reshape(4, -1)).reshape(8, 2 * self._k, n)
-        keep = hs[:5].max(axis=1).min(axis=0) >= 0.0
+        keep = _min(_max(hs[:5], axis=1), axis=0) >= 0.0
         hv = hs[5:]
-        zmin = hv[2].min(axis=0)
+        zmin = _min(hv[2], axis=0)
         size = self._size_row[k]
         size[:4] = P[2]  # depth row of the projection
         keep &= size @ rec[:5] <= 0.0
@@ -322,7 +330,7 @@ class Rasteriser:
         rec = rec[:, idx]
         h = hv[..., idx]
         whole = zmin[idx] > _NEAR
-        every = bool(whole.all())
+        every = bool(_all(whole))
         iw = None if every else whole.nonzero()[0]
         q = h if every else h[..., iw]
         uvf = q[:2] / q[2]  # (2, 2K, m)
@@ -332,7 +340,7 @@ class Rasteriser:
         poly_w = list(map(cv2.convexHull, uv))
         if uv.shape[0]:
             # polygons reaching far outside the image are slow to fill: clip them exactly
-            far = np.abs(uvf).reshape(-1, uv.shape[0]).max(axis=0) > self._far[k]
+            far = _max(np.abs(uvf).reshape(-1, uv.shape[0]), axis=0) > self._far[k]
             for j in far.nonzero()[0].tolist():
                 poly_w[j] = self._clip_poly(uvf[:, :, j].T, k)
         if every:
@@ -361,7 +369,7 @@ class Rasteriser:
         call for several polygons would be fewer calls, but OpenCV fills the polygons of one
         call even-odd: where two same-class objects overlapped, the overlap stayed
         unpainted.)"""
-        dist = ((rec[:2] - c[:2, None]) ** 2).sum(axis=0)
+        dist = _sum((rec[:2] - c[:2, None]) ** 2, axis=0)
         order = (-dist).argsort(kind="stable").tolist()
         cls_l = rec[_CLS].tolist()
         fill, line = cv2.fillConvexPoly, cv2.LINE_8
