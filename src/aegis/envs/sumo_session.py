@@ -62,6 +62,40 @@ class _Info:
         self.corner_offsets = corner_offsets(self.length, self.width)
 
 
+class _ActorTable:
+    """The per-actor constants of one set of subscribed ids, in :meth:`SumoSession.read`
+    order (vehicles, then persons; the ego and ids the session did not add left out).
+    Snapshots taken while the set is unchanged share its (read-only) arrays."""
+
+    def __init__(self, key: tuple, info: dict[str, _Info], veh: dict, per: dict) -> None:
+        self.key = key
+        self.veh_ids = [v for v in veh if v != "ego" and v in info]
+        self.per_ids = [p for p in per if p in info]
+        self.ids = self.veh_ids + self.per_ids
+        rows = [info[i] for i in self.ids]
+        #: back from the reported point to the box centre: half a length for vehicles
+        #: (SUMO reports their front bumper), 0 for persons [m]
+        self.half_lengths = [0.0 if r.person else r.half_length for r in rows]
+        meta = np.array([r.meta for r in rows], dtype=np.float64).reshape(-1, 7).T
+        self.arrays = {
+            "cls": meta[3].astype(np.int64),
+            "inst": meta[4].astype(np.int64),
+            "length": meta[0].copy(),
+            "width": meta[1].copy(),
+            "height": meta[2].copy(),
+            "bound_radius": meta[5].copy(),
+            "foot_radius": meta[6].copy(),
+            "offsets": np.array([r.corner_offsets for r in rows]).reshape(-1, 4),
+        }
+        for a in self.arrays.values():
+            a.flags.writeable = False
+
+    def results(self, veh: dict, per: dict) -> list[dict]:
+        """This step's subscription results of :attr:`ids`, in order."""
+        res = [veh[v] for v in self.veh_ids]
+        return res + [per[p] for p in self.per_ids] if self.per_ids else res
+
+
 def sumo_yaw(angle_deg: float) -> float:
     """SUMO angle (degrees, 0 = north, clockwise) → yaw [rad] (counter-clockwise from +x)."""
     return math.radians(90.0 - angle_deg)
@@ -99,6 +133,8 @@ class SumoSession:
         self.time = 0.0
         self._routes: dict[tuple[str, ...], str] = {}
         self.rng = np.random.default_rng(0)
+        self._n_persons = 0
+        self._table: _ActorTable | None = None
 
     def _args(self) -> list[str]:
         return [
@@ -162,7 +198,7 @@ class SumoSession:
             self._started = True
             SumoSession._active = self
             self._routes.clear()
-        elif any(info.person for info in self._info.values()):
+        elif self._n_persons:
             libsumo.load(self._args())
             self._routes.clear()
         else:
@@ -174,6 +210,8 @@ class SumoSession:
         self._info.clear()
         self._scripted_speed.clear()
         self._next_inst = 1
+        self._n_persons = 0
+        self._table = None
         self.time = 0.0
 
     def close(self) -> None:
@@ -191,6 +229,8 @@ class SumoSession:
         length, width = _TYPE_SIZE[type_id]
         self._info[vid] = _Info(cls, self._next_inst, length, width, height, person)
         self._next_inst += 1
+        self._n_persons += person
+        self._table = None  # rebuilt on the next read
 
     def add_vehicle(
         self,
@@ -269,51 +309,50 @@ class SumoSession:
         return ego, self._actors(veh)
 
     def _actors(self, veh: dict[str, dict[int, object]]) -> Actors:
-        per = libsumo.person.getAllSubscriptionResults()
-        ids, rows, offs, meta = [], [], [], []
+        per = libsumo.person.getAllSubscriptionResults() if self._n_persons else {}
+        key = (tuple(veh), tuple(per))
+        t = self._table
+        if t is None or t.key != key:
+            t = self._table = _ActorTable(key, self._info, veh, per)
         P, A, V = libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED
-        get, scripted = self._info.get, self._scripted_speed
+        scripted = self._scripted_speed
         rad, cos, sin = math.radians, math.cos, math.sin
-        for table in (veh, per) if per else (veh,):
-            for vid, res in table.items():
-                info = get(vid)
-                if info is None or not res or vid == "ego":
-                    continue
+        rows, placed = [], []
+        results = t.results(veh, per)
+        for i, (res, vid, hl) in enumerate(zip(results, t.ids, t.half_lengths, strict=True)):
+            if res:
                 x, y = res[P]
-                if x < -1e8:  # not yet placed: SUMO's INVALID_DOUBLE_VALUE (-2**30)
-                    continue
-                yaw = rad(90.0 - res[A])
-                c, s = cos(yaw), sin(yaw)
-                if not info.person:  # SUMO reports vehicles by their front bumper
-                    x -= info.half_length * c
-                    y -= info.half_length * s
-                ids.append(vid)
-                rows.append((x, y, yaw, scripted.get(vid, res[V]), c, s))
-                offs.append(info.corner_offsets)
-                meta.append(info.meta)
-        if not ids:
+                if x > -1e8:  # else not yet placed: SUMO's INVALID_DOUBLE_VALUE (-2**30)
+                    yaw = rad(90.0 - res[A])
+                    c, s = cos(yaw), sin(yaw)
+                    rows.append((x - hl * c, y - hl * s, yaw, scripted.get(vid, res[V]), c, s))
+                    placed.append(i)
+        if not rows:
             return Actors()
-        m = np.array(rows, dtype=np.float64).T  # (6, A): one contiguous row per field
-        m = np.ascontiguousarray(m)
-        meta = np.array(meta).T  # (7, A)
+        m = np.array(rows, dtype=np.float64).T  # (6, A)
         xy = np.ascontiguousarray(m[:2].T)
+        const = t.arrays
+        ids = t.ids
+        if len(placed) < len(ids):
+            ids = [ids[i] for i in placed]
+            const = {k: v[placed] for k, v in const.items()}
         # corners = centre + e^{i·yaw} · (along + i·across), as (x, y) pairs
-        z = xy.view(np.complex128) + (m[4] + 1j * m[5])[:, None] * np.array(offs)
+        z = xy.view(np.complex128) + (m[4] + 1j * m[5])[:, None] * const["offsets"]
         out = Actors(
             ids=ids,
-            cls=meta[3].astype(np.int64),
-            inst=meta[4].astype(np.int64),
+            cls=const["cls"],
+            inst=const["inst"],
             xy=xy,
             yaw=m[2],
-            length=meta[0],
-            width=meta[1],
-            height=meta[2],
+            length=const["length"],
+            width=const["width"],
+            height=const["height"],
             speed=m[3],
         )
         return out.prime(
             corners=z.view(np.float64).reshape(-1, 4, 2),
-            bound_radius=meta[5],
-            foot_radius=meta[6],
+            bound_radius=const["bound_radius"],
+            foot_radius=const["foot_radius"],
         )
 
     def ego_collided(self) -> bool:
