@@ -3,26 +3,32 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aegis.envs.geometry import Path, box_corners, boxes_overlap, polyline_intersection
+from aegis.envs.geometry import (
+    Path,
+    box_corners,
+    oriented_boxes_overlap,
+    polyline_intersection,
+)
 
 
 def test_boxes_overlap_and_separation():
-    ego = box_corners(np.zeros((1, 2)), np.zeros(1), np.array([4.0]), np.array([2.0]))[0]
-    others = box_corners(
-        np.array([[3.0, 0.0], [5.0, 0.0], [0.0, 2.5], [2.9, 1.9]]),
-        np.array([0.0, 0.0, 0.0, np.pi / 4]),
-        np.array([2.0, 2.0, 2.0, 1.0]),
-        np.array([2.0, 2.0, 2.0, 1.0]),
-    )
-    assert boxes_overlap(ego, others).tolist() == [True, False, False, False]
+    ego = (0.0, 0.0, 0.0, 4.0, 2.0)
+    others = [
+        (3.0, 0.0, 0.0, 2.0, 2.0),  # overlaps the front
+        (5.0, 0.0, 0.0, 2.0, 2.0),  # 1 m ahead of it
+        (0.0, 2.5, 0.0, 2.0, 2.0),  # beside it
+        (2.9, 1.9, np.pi / 4, 1.0, 1.0),  # off the corner (its bounding circles overlap)
+    ]
+    assert [oriented_boxes_overlap(ego, o) for o in others] == [True, False, False, False]
+    assert oriented_boxes_overlap(ego, (4.0, 0.0, 0.0, 4.0, 2.0))  # touching counts
 
 
 def test_rotated_box_overlap_found_by_separating_axis():
-    ego = box_corners(np.zeros((1, 2)), np.zeros(1), np.array([4.0]), np.array([2.0]))[0]
-    diag = box_corners(
-        np.array([[2.6, 1.6]]), np.array([np.pi / 4]), np.array([2.0]), np.array([0.5])
-    )
-    assert boxes_overlap(ego, diag).tolist() == [True]
+    # overlaps the ego's front-left corner
+    assert oriented_boxes_overlap((0.0, 0.0, 0.0, 4.0, 2.0), (2.6, 1.6, np.pi / 4, 2.0, 0.5))
+    # off the ego's corner, within its extent along both of its axes: only the rotated
+    # box's heading separates them
+    assert not oriented_boxes_overlap((0.0, 0.0, 0.0, 4.0, 2.0), (2.75, 1.75, np.pi / 4, 2.0, 0.2))
 
 
 def test_path_projection_signed_offset_and_arc_length():
@@ -56,18 +62,24 @@ def test_boxes_overlap_agrees_with_opencv_polygon_intersection():
     import cv2
 
     rng = np.random.default_rng(0)
-    ego = box_corners(np.zeros((1, 2)), np.array([0.3]), np.array([4.5]), np.array([1.8]))[0]
-    others = box_corners(
-        rng.uniform(-5, 5, (300, 2)),
-        rng.uniform(-np.pi, np.pi, 300),
-        rng.uniform(0.5, 10.0, 300),
-        rng.uniform(0.5, 2.5, 300),
+    ego = (0.0, 0.0, 0.3, 4.5, 1.8)
+    others = np.stack(
+        [
+            *rng.uniform(-5, 5, (2, 300)),
+            rng.uniform(-np.pi, np.pi, 300),
+            rng.uniform(0.5, 10.0, 300),
+            rng.uniform(0.5, 2.5, 300),
+        ],
+        axis=1,
     )
-    got = boxes_overlap(ego, others)
-    ref = [
-        cv2.intersectConvexConvex(ego.astype(np.float32), o.astype(np.float32))[0] > 1e-6
-        for o in others
-    ]
+    got = np.array([oriented_boxes_overlap(ego, tuple(o)) for o in others.tolist()])
+
+    def poly(b):
+        x, y, yaw, length, width = b
+        c = box_corners(np.array([[x, y]]), np.array([yaw]), np.array([length]), [width])
+        return c[0].astype(np.float32)
+
+    ref = [cv2.intersectConvexConvex(poly(ego), poly(o))[0] > 1e-6 for o in others.tolist()]
     assert 50 < got.sum() < 250  # both outcomes occur
     assert (got == np.array(ref)).mean() > 0.99  # float32 contact cases may differ
     # corners: centre ± half extents along and across the heading, counter-clockwise

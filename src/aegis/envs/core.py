@@ -16,7 +16,7 @@ import numpy as np
 
 from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec, rig
-from aegis.envs.geometry import boxes_overlap
+from aegis.envs.geometry import oriented_boxes_overlap
 from aegis.envs.raster import Rasteriser
 from aegis.envs.scenarios.base import Scenario
 from aegis.envs.sumo_scene import scene_for
@@ -189,19 +189,6 @@ class DrivingCore:
         else:
             self._s_ego = self.scenario.path.project_near(xy, self._s_ego)
 
-    def ego_box(self) -> np.ndarray:
-        """Ego footprint corners ``(4, 2)`` [m] (same order as ``box_corners``)."""
-        ego = self.world.ego
-        c, s = math.cos(ego.yaw), math.sin(ego.yaw)
-        hl, hw = 0.5 * ego.length, 0.5 * ego.width
-        x, y = float(ego.xy[0]), float(ego.xy[1])
-        return np.array(
-            [
-                [x + sf * hl * c - sl * hw * s, y + sf * hl * s + sl * hw * c]
-                for sf, sl in ((1, -1), (-1, -1), (-1, 1), (1, 1))
-            ]
-        )
-
     def _path_gap(self, d2: np.ndarray) -> tuple[float, float]:
         """(bumper gap [m], closing speed [m/s]) to the nearest actor in the ego's path;
         ``d2``: squared centre distances of the actors to the ego [m²]."""
@@ -245,8 +232,12 @@ class DrivingCore:
             r = a.foot_radius() + 0.5 * math.hypot(ego.length, ego.width)
             near = (d2 < r * r).nonzero()[0]
             if near.size:
-                corners = a.corners()[near]
-                hit = bool(boxes_overlap(self.ego_box(), corners).any())
+                box = (float(ego.xy[0]), float(ego.xy[1]), ego.yaw, ego.length, ego.width)
+                xy, yaw, lng, wid = a.xy.tolist(), a.yaw.tolist(), a.length, a.width
+                hit = any(
+                    oriented_boxes_overlap(box, (*xy[j], yaw[j], float(lng[j]), float(wid[j])))
+                    for j in near.tolist()
+                )
         gap, closing = self._path_gap(d2)
         ttc = TTC_MAX if closing <= 1e-6 else min(max(gap / closing, 0.0), TTC_MAX)
         travelled = self._travelled - self._odo0

@@ -56,36 +56,26 @@ def foot_radius(length: np.ndarray | float, width: np.ndarray | float) -> np.nda
     return 0.5 * np.hypot(length, width)
 
 
-def _edge_normals(poly: np.ndarray) -> np.ndarray:
-    """Normals ``(..., 2, 2)`` of a quad's first two edges (a box's two axes)."""
-    e = poly[..., 1:3, :] - poly[..., 0:2, :]
-    return np.stack([-e[..., 1], e[..., 0]], axis=-1)
-
-
-def boxes_overlap(box: np.ndarray, others: np.ndarray) -> np.ndarray:
-    """Separating-axis test of one convex quad against many.
-
-    Args:
-        box: ``(4, 2)`` corners of the reference box [m].
-        others: ``(N, 4, 2)`` corners [m].
-
-    Returns:
-        ``(N,)`` bool, True where the footprints intersect.
-    """
-    others = np.asarray(others, dtype=np.float64)
-    n = others.shape[0]
-    if n == 0:
-        return np.zeros(0, dtype=bool)
-    # axes (N, 4, 2): the reference box's two edge normals, then each other box's two
-    axes = np.concatenate(
-        [np.broadcast_to(_edge_normals(box), (n, 2, 2)), _edge_normals(others)], axis=1
-    )
-    pa = axes @ box.T  # (N, 4 axes, 4 corners)
-    pb = axes @ others.transpose(0, 2, 1)
-    # (ufunc reductions: ndarray.max() and friends add a Python layer as costly as these)
-    amax, amin = np.maximum.reduce, np.minimum.reduce
-    separated = (amax(pa, axis=2) < amin(pb, axis=2)) | (amax(pb, axis=2) < amin(pa, axis=2))
-    return ~np.logical_or.reduce(separated, axis=1)
+def oriented_boxes_overlap(
+    a: tuple[float, float, float, float, float], b: tuple[float, float, float, float, float]
+) -> bool:
+    """Separating-axis test of two oriented boxes ``(x, y, yaw, length, width)`` (centre
+    [m], heading [rad], extents along and across it [m]): True where the footprints
+    intersect, touching included. Python floats: the env tests the one or two boxes its
+    broad phase leaves per step, where this is ~6× faster than arrays."""
+    ax, ay, ayaw, al, aw = a
+    bx, by, byaw, bl, bw = b
+    ca, sa, cb, sb = math.cos(ayaw), math.sin(ayaw), math.cos(byaw), math.sin(byaw)
+    dx, dy = bx - ax, by - ay
+    hal, haw, hbl, hbw = 0.5 * al, 0.5 * aw, 0.5 * bl, 0.5 * bw
+    # candidate axes: each box's heading and its normal; on an axis u a box of half extents
+    # (l, w) spans its centre ± l·|u·heading| + w·|u·normal|
+    for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
+        ra = hal * abs(ux * ca + uy * sa) + haw * abs(uy * ca - ux * sa)
+        rb = hbl * abs(ux * cb + uy * sb) + hbw * abs(uy * cb - ux * sb)
+        if abs(dx * ux + dy * uy) > ra + rb:
+            return False
+    return True
 
 
 @dataclass(frozen=True)
