@@ -113,11 +113,12 @@ class AegisEnv(EnvBase):
         flags = torch.tensor(
             [[info["collision"]], [info["goal"]]], dtype=torch.bool, device=self.device
         )
-        out: dict[str, Any] = {k: vec[i : i + 1] for i, k in enumerate(self._SCALARS)}
+        parts = vec.split(1)  # (1,) views, one call
         n = len(self._SCALARS)
-        out["reward_terms"] = {k: vec[n + i : n + i + 1] for i, k in enumerate(REWARD_TERMS)}
+        out: dict[str, Any] = dict(zip(self._SCALARS, parts[:n], strict=True))
+        out["reward_terms"] = dict(zip(REWARD_TERMS, parts[n:], strict=True))
         out["pixels"] = torch.from_numpy(obs["pixels"]).to(self.device)
-        out["collision"], out["goal"] = flags[0], flags[1]
+        out["collision"], out["goal"] = flags.unbind(0)
         if self.attention:
             out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(self.device)
         if self.expert:
@@ -141,8 +142,8 @@ class AegisEnv(EnvBase):
         flags = torch.tensor(
             [[terminated], [truncated], [terminated or truncated]], dtype=torch.bool, device=dev
         )
-        d["terminated"], d["truncated"], d["done"] = flags[0], flags[1], flags[2]
-        return TensorDict(d, batch_size=[], device=dev)
+        d["terminated"], d["truncated"], d["done"] = flags.unbind(0)
+        return TensorDict(d, batch_size=[], device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)
