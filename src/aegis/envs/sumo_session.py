@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass
@@ -52,14 +53,22 @@ class _Info:
     person: bool
 
     def __post_init__(self) -> None:
+        r, rf, offsets = _box_constants(self.length, self.width, self.height)
         #: (length, width, height, class, instance, bounding-sphere radius, footprint
         #: circle radius) as one row
-        r = float(bound_radius(self.length, self.width, self.height))
-        rf = float(foot_radius(self.length, self.width))
         self.meta = (self.length, self.width, self.height, float(self.cls), float(self.inst), r, rf)
         self.half_length = 0.5 * self.length
         #: footprint corners relative to the centre, heading along +real
-        self.corner_offsets = corner_offsets(self.length, self.width)
+        self.corner_offsets = offsets
+
+
+@functools.lru_cache(maxsize=32)
+def _box_constants(length: float, width: float, height: float) -> tuple[float, float, np.ndarray]:
+    """Bounding-sphere radius, footprint circle radius [m] and corner offsets of a box size
+    (one per actor type: computed once, not per inserted actor)."""
+    offsets = corner_offsets(length, width)
+    offsets.flags.writeable = False
+    return float(bound_radius(length, width, height)), float(foot_radius(length, width)), offsets
 
 
 class _ActorTable:
