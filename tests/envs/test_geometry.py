@@ -116,3 +116,18 @@ def test_actor_caches_match_their_formulas_through_concat():
     np.testing.assert_allclose(both.bound_radius(), 0.5 * np.sqrt(4.5**2 + 1.8**2 + 1.5**2))
     with pytest.raises(ValueError, match="unknown Actors cache"):
         a.prime(radius=np.zeros(1))
+
+
+def test_path_projection_in_floats_matches_the_array_version():
+    rng = np.random.default_rng(1)
+    angle = np.cumsum(rng.uniform(-0.6, 0.6, 12))
+    pts = np.cumsum(np.stack([np.cos(angle), np.sin(angle)], axis=1) * 5.0, axis=0)
+    p = Path(pts)
+    xy = pts[rng.integers(0, 12, 200)] + rng.normal(0.0, 4.0, (200, 2))
+    s_f, d_f = p._project_floats(xy)
+    s_a, d_a = p._project_arrays(xy)
+    np.testing.assert_allclose(s_f, s_a, atol=1e-9)
+    np.testing.assert_allclose(d_f, d_a, atol=1e-9)
+    # project() picks either by the amount of work; both give the same answer
+    s1, d1 = p.project(xy[:1])
+    np.testing.assert_allclose([s1[0], d1[0]], [s_a[0], d_a[0]], atol=1e-9)

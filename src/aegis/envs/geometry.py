@@ -11,6 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: points × segments up to which :meth:`Path.project` runs in Python floats (below this a
+#: dozen array operations cost more than the arithmetic they vectorise)
+_SCALAR_WORK = 24
+
 #: box corners, counter-clockwise from front-right: signs along the heading (front +) and
 #: across it (left +)
 CORNER_ALONG = np.array([1.0, -1.0, -1.0, 1.0])
@@ -116,6 +120,35 @@ class Path:
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points."""
         xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+        if xy.shape[0] * len(self._a_list) <= _SCALAR_WORK:
+            return self._project_floats(xy)
+        return self._project_arrays(xy)
+
+    def _project_floats(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` in Python floats (faster for a point or two on a short path)."""
+        a, ab, len2, seg, cl = (
+            self._a_list,
+            self._ab_list,
+            self._len2_list,
+            self._seg_list,
+            self._cum_list,
+        )
+        s_out, d_out = [], []
+        for px, py in xy.tolist():
+            best, bj, bt, cross = math.inf, 0, 0.0, 0.0
+            for j, ((ax, ay), (bx, by)) in enumerate(zip(a, ab, strict=True)):
+                wx, wy = px - ax, py - ay
+                t = min(max((wx * bx + wy * by) / len2[j], 0.0), 1.0)
+                ex, ey = wx - t * bx, wy - t * by
+                d2 = ex * ex + ey * ey
+                if d2 < best:
+                    best, bj, bt, cross = d2, j, t, bx * wy - by * wx
+            s_out.append(cl[bj] + bt * seg[bj])
+            d_out.append(math.copysign(math.sqrt(best), cross))
+        return np.array(s_out), np.array(d_out)
+
+    def _project_arrays(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` as array operations on ``(P, 2)`` float64 points."""
         w = xy.view(np.complex128) - self._ca  # (P, S) offsets from the segment starts
         t = (w * self._cabn).real
         np.maximum(t, 0.0, out=t)
