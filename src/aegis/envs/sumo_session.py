@@ -269,7 +269,7 @@ class SumoSession:
         libsumo.vehicle.setLaneChangeMode(vid, 0)
         if vid != "ego":
             mean, dev, lo, hi = _SPEED_FACTOR
-            f = float(np.clip(self.rng.normal(mean, dev), lo, hi))
+            f = min(max(float(self.rng.normal(mean, dev)), lo), hi)
             libsumo.vehicle.setSpeedFactor(vid, f)
         if speed_mode is not None:
             libsumo.vehicle.setSpeedMode(vid, speed_mode)
