@@ -2,12 +2,13 @@
 
     python benchmarks/env_throughput.py [--scenario left_turn] [--steps 3000]
 
-Rows: raw libsumo stepping of the same scene (the ceiling), raw libsumo + reading the scene
-through subscriptions, the rasteriser alone (per 45×80 camera frame), our gymnasium env with
-rendering, the TorchRL env (``rollout``, which stacks all steps at the end), a TorchRL
-``Collector`` in this process, a ``MultiSyncCollector`` with 2 worker processes, and
-highway-env ``intersection-v0`` as the peer reference (if installed:
-``pip install -e ".[peers]"``). Rows timed by ``_timeit`` report the best of three runs.
+Rows: raw libsumo stepping of the same scene (the ceiling), raw libsumo + fetching SUMO's
+subscription results of all vehicles and persons (what the env's read starts from), the
+rasteriser alone (per 45×80 camera frame), our gymnasium env with rendering, the TorchRL env
+(``rollout``, which stacks all steps at the end), a TorchRL ``Collector`` in this process, a
+``MultiSyncCollector`` with 2 worker processes, and highway-env ``intersection-v0`` as the
+peer reference (if installed: ``pip install -e ".[peers]"``). Rows timed by ``_timeit``
+report the best of three runs.
 """
 
 from __future__ import annotations
