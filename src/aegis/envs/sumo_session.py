@@ -326,7 +326,7 @@ class SumoSession:
         P, A, V = libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED
         scripted = self._scripted_speed
         rad, cos, sin = math.radians, math.cos, math.sin
-        rows, placed = [], []
+        rows, heading, placed = [], [], []
         results = t.results(veh, per)
         for i, (res, vid, hl) in enumerate(zip(results, t.ids, t.half_lengths, strict=True)):
             if res:
@@ -334,29 +334,30 @@ class SumoSession:
                 if x > -1e8:  # else not yet placed: SUMO's INVALID_DOUBLE_VALUE (-2**30)
                     yaw = rad(90.0 - res[A])
                     c, s = cos(yaw), sin(yaw)
-                    rows.append((x - hl * c, y - hl * s, yaw, scripted.get(vid, res[V]), c, s))
+                    rows.append((x - hl * c, y - hl * s, yaw, scripted.get(vid, res[V])))
+                    heading.append(complex(c, s))
                     placed.append(i)
         if not rows:
             return Actors()
-        m = np.array(rows, dtype=np.float64).T  # (6, A)
-        xy = np.ascontiguousarray(m[:2].T)
+        m = np.array(rows, dtype=np.float64)  # (A, 4): x, y, yaw, speed
+        xy = np.ascontiguousarray(m[:, :2])
         const = t.arrays
         ids = t.ids
         if len(placed) < len(ids):
             ids = [ids[i] for i in placed]
             const = {k: v[placed] for k, v in const.items()}
         # corners = centre + e^{i·yaw} · (along + i·across), as (x, y) pairs
-        z = xy.view(np.complex128) + (m[4] + 1j * m[5])[:, None] * const["offsets"]
+        z = xy.view(np.complex128) + np.array(heading)[:, None] * const["offsets"]
         out = Actors(
             ids=ids,
             cls=const["cls"],
             inst=const["inst"],
             xy=xy,
-            yaw=m[2],
+            yaw=m[:, 2],
             length=const["length"],
             width=const["width"],
             height=const["height"],
-            speed=m[3],
+            speed=m[:, 3],
         )
         return out.prime(
             corners=z.view(np.float64).reshape(-1, 4, 2),
