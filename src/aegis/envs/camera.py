@@ -72,10 +72,9 @@ class CameraSpec:
         (u·z, v·z, z), z the depth [m]) and the camera centre ``C`` [m]; ``R``'s rows are
         x right, y down, z forward. Scalar arithmetic: the 3×3 products cost more as numpy
         calls than they compute."""
-        yaw = ego_yaw + math.radians(self.yaw)
+        yaw_mount, ct, st, f, u0, v0 = self._constants
+        yaw = ego_yaw + yaw_mount
         cy, sy = math.cos(yaw), math.sin(yaw)
-        th = math.radians(self.pitch)
-        ct, st = math.cos(th), math.sin(th)
         ey = float(ego_yaw)
         cx_, cy_ = (
             float(ego_xy[0]) + self.forward * math.cos(ey),
@@ -88,8 +87,6 @@ class CameraSpec:
         r1 = (st * cy, st * sy, -ct)
         r2 = (ct * cy, ct * sy, st)
         t = [-(r[0] * cx_ + r[1] * cy_ + r[2] * cz_) for r in (r0, r1, r2)]
-        f = self.focal
-        u0, v0 = (self.width - 1) / 2.0, (self.height - 1) / 2.0
         P = np.array(
             [
                 [f * r0[0] + u0 * r2[0], f * r0[1] + u0 * r2[1], u0 * r2[2], f * t[0] + u0 * t[2]],
@@ -103,6 +100,19 @@ class CameraSpec:
             ]
         )
         return P, np.array((cx_, cy_, cz_))
+
+    @cached_property
+    def _constants(self) -> tuple[float, ...]:
+        """Mount yaw [rad], cos and sin of the pitch, focal length and principal point [px]."""
+        th = math.radians(self.pitch)
+        return (
+            math.radians(self.yaw),
+            math.cos(th),
+            math.sin(th),
+            self.focal,
+            (self.width - 1) / 2.0,
+            (self.height - 1) / 2.0,
+        )
 
     def sky_mask(self) -> np.ndarray:
         """``(H, W)`` bool: pixels whose rays point at or above the horizon (flat ground)."""
