@@ -131,3 +131,11 @@ def test_path_projection_in_floats_matches_the_array_version():
     # project() picks either by the amount of work; both give the same answer
     s1, d1 = p.project(xy[:1])
     np.testing.assert_allclose([s1[0], d1[0]], [s_a[0], d_a[0]], atol=1e-9)
+
+
+def test_point_at_one_float_equals_the_array_version_bit_for_bit():
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        p = Path(np.cumsum(rng.normal(0.0, 5.0, (int(rng.integers(2, 30)), 2)), axis=0))
+        for s in [*rng.uniform(-5.0, p.length + 5.0, 50).tolist(), *p.cumlen.tolist(), 0, 1]:
+            np.testing.assert_array_equal(p.point_at(s), p.point_at(np.array(s)))

@@ -103,6 +103,7 @@ class Path:
         object.__setattr__(self, "_seg", np.sqrt(seg_len2))
         object.__setattr__(self, "cumlen", np.concatenate([[0.0], np.cumsum(np.sqrt(seg_len2))]))
         object.__setattr__(self, "_cum_list", self.cumlen.tolist())
+        object.__setattr__(self, "_pts_list", pts.tolist())
         object.__setattr__(self, "_headings", np.arctan2(ab[:, 1], ab[:, 0]).tolist())
         for name in ("_a", "_ab", "_len2", "_seg"):  # lists for the scalar search
             object.__setattr__(self, f"{name}_list", getattr(self, name).tolist())
@@ -218,10 +219,24 @@ class Path:
     def point_at(self, s: float | np.ndarray) -> np.ndarray:
         """Point(s) at arc length ``s`` [m] (clamped to the path)."""
         cl = self.cumlen
+        if isinstance(s, float | int):
+            return self._point_at_float(min(max(float(s), 0.0), float(cl[-1])))
         s = np.clip(np.asarray(s, dtype=np.float64), 0.0, cl[-1])
         x = np.interp(s, cl, self.points[:, 0])
         y = np.interp(s, cl, self.points[:, 1])
         return np.stack([x, y], axis=-1)
+
+    def _point_at_float(self, s: float) -> np.ndarray:
+        """:meth:`point_at` of one arc length in ``[0, length]``, in Python floats with
+        ``np.interp``'s arithmetic (the same result, bit for bit, without its array
+        overhead: scripted pedestrians call this every step)."""
+        cl, pts = self._cum_list, self._pts_list
+        j = bisect.bisect_right(cl, s) - 1
+        if j >= len(cl) - 1 or cl[j] == s:
+            return np.array(pts[j])
+        (x0, y0), (x1, y1) = pts[j], pts[j + 1]
+        dx = cl[j + 1] - cl[j]
+        return np.array(((x1 - x0) / dx * (s - cl[j]) + x0, (y1 - y0) / dx * (s - cl[j]) + y0))
 
     def heading_at(self, s: float) -> float:
         """Tangent heading [rad] at arc length ``s`` [m]."""
