@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,26 +128,33 @@ class Path:
 
     def _project_floats(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`project` in Python floats (faster for a point or two on a short path)."""
-        a, ab, len2, seg, cl = (
-            self._a_list,
-            self._ab_list,
-            self._len2_list,
-            self._seg_list,
-            self._cum_list,
-        )
+        cl, seg, every = self._cum_list, self._seg_list, range(len(self._a_list))
         s_out, d_out = [], []
         for px, py in xy.tolist():
-            best, bj, bt, cross = math.inf, 0, 0.0, 0.0
-            for j, ((ax, ay), (bx, by)) in enumerate(zip(a, ab, strict=True)):
-                wx, wy = px - ax, py - ay
-                t = min(max((wx * bx + wy * by) / len2[j], 0.0), 1.0)
-                ex, ey = wx - t * bx, wy - t * by
-                d2 = ex * ex + ey * ey
-                if d2 < best:
-                    best, bj, bt, cross = d2, j, t, bx * wy - by * wx
-            s_out.append(cl[bj] + bt * seg[bj])
-            d_out.append(math.copysign(math.sqrt(best), cross))
+            d2, j, t, cross = self._nearest_segment(px, py, every)
+            s_out.append(cl[j] + t * seg[j])
+            d_out.append(math.copysign(math.sqrt(d2), cross))
         return np.array(s_out), np.array(d_out)
+
+    def _nearest_segment(
+        self, px: float, py: float, segments: Iterable[int]
+    ) -> tuple[float, int, float, float]:
+        """Of ``segments`` (indices, tried in order; the first of equals wins), the one
+        nearest to the point ``(px, py)`` [m]: squared distance [m²], index, parameter of
+        the nearest point in [0, 1] and the cross product direction × offset (> 0: the point
+        is left of it); ``(inf, -1, 0, 0)`` for no segments."""
+        a, ab, len2 = self._a_list, self._ab_list, self._len2_list
+        best, bj, bt, cross = math.inf, -1, 0.0, 0.0
+        for j in segments:
+            ax, ay = a[j]
+            bx, by = ab[j]
+            wx, wy = px - ax, py - ay
+            t = min(max((wx * bx + wy * by) / len2[j], 0.0), 1.0)
+            ex, ey = wx - t * bx, wy - t * by
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best, bj, bt, cross = d2, j, t, bx * wy - by * wx
+        return best, bj, bt, cross
 
     def _project_arrays(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`project` as array operations on ``(P, 2)`` float64 points."""
@@ -196,25 +204,16 @@ class Path:
         """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``
         (pure Python on lists: for one point this beats the vectorised search)."""
         cl, seg = self._cum_list, self._seg_list
-        k0 = bisect.bisect_left(cl, s_hint) - 1
-        px, py = float(xy[0]), float(xy[1])
-        best, best_s = math.inf, s_hint
-        a, ab, len2 = self._a_list, self._ab_list, self._len2_list
-        n = len(a)
-        k = max(k0, 0)
-        # walk backwards and forwards from the hint until past the window
-        for step in (-1, 1):
-            j = k if step == 1 else k - 1
+        n = len(seg)
+        k = max(bisect.bisect_left(cl, s_hint) - 1, 0)
+        # the segments within the window, walking backwards and then forwards from the hint
+        near: list[int] = []
+        for j, step in ((k - 1, -1), (k, 1)):
             while 0 <= j < n and abs(cl[j] - s_hint) <= window + seg[j]:
-                ax, ay = a[j]
-                bx, by = ab[j]
-                t = min(max(((px - ax) * bx + (py - ay) * by) / len2[j], 0.0), 1.0)
-                ex, ey = px - ax - t * bx, py - ay - t * by
-                d2 = ex * ex + ey * ey
-                if d2 < best:
-                    best, best_s = d2, cl[j] + t * seg[j]
+                near.append(j)
                 j += step
-        return best_s
+        _, j, t, _ = self._nearest_segment(float(xy[0]), float(xy[1]), near)
+        return s_hint if j < 0 else cl[j] + t * seg[j]
 
     def point_at(self, s: float | np.ndarray) -> np.ndarray:
         """Point(s) at arc length ``s`` [m] (clamped to the path)."""
