@@ -180,8 +180,7 @@ class DrivingCore:
         length, width = 4.5, 1.8
         xy = np.array((fx - 0.5 * length * math.cos(yaw), fy - 0.5 * length * math.sin(yaw)))
         ego = EgoState(xy, yaw, float(res[libsumo.VAR_SPEED]), length, width)
-        if len(self.static):
-            actors = Actors.concat([actors, self.static])
+        actors = Actors.concat([actors, self.static])
         self.world = WorldSnapshot(self.sim.time, ego, actors)
         self._travelled = float(res[libsumo.VAR_DISTANCE])
         if self.steps == 0:

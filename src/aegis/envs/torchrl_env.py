@@ -143,7 +143,7 @@ class AegisEnv(EnvBase):
             [[terminated], [truncated], [terminated or truncated]], dtype=torch.bool, device=dev
         )
         d["terminated"], d["truncated"], d["done"] = flags.unbind(0)
-        return TensorDict(d, batch_size=[], device=self.device)
+        return TensorDict(d, batch_size=[], device=dev)
 
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)
