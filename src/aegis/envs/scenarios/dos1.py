@@ -29,7 +29,8 @@ class DOS1(PedestrianDOS):
             "ego_start": rng.uniform(75.0, 105.0),
             "ped_speed": rng.uniform(1.1, 1.7),
             "walk": rng.uniform(5.0, 10.0),
-            "timing": rng.uniform(0.98, 1.15),
+            "emerge": rng.uniform(0.2, 0.8),
+            "timing": rng.uniform(0.9, 1.0),
         }
 
     def walk_start(self) -> tuple[str, float, bool]:

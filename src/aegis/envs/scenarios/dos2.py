@@ -11,7 +11,8 @@ from aegis.envs.sumo_session import SumoSession
 class DOS2(PedestrianDOS):
     """Vehicles in the left lane, just ahead of the ego, yield to a pedestrian crossing at
     ``M`` (30 m before the junction) from the far side; they hide the pedestrian from the ego
-    in the right lane until it steps out in front of them. The ego must slow on approach.
+    in the right lane until it steps out in front of them, timed to meet the ego (see
+    :mod:`aegis.envs.scenarios.dos_common`). The ego must slow on approach.
     """
 
     name = "dos2"
@@ -29,7 +30,8 @@ class DOS2(PedestrianDOS):
             "ego_start": rng.uniform(85.0, 110.0),
             "ped_speed": rng.uniform(1.2, 1.8),
             "walk": rng.uniform(2.0, 6.0),
-            "timing": rng.uniform(0.98, 1.15),
+            "emerge": rng.uniform(0.2, 0.8),
+            "timing": rng.uniform(0.9, 1.0),
         }
 
     def walk_start(self) -> tuple[str, float, bool]:

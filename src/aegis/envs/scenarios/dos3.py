@@ -5,15 +5,15 @@ from __future__ import annotations
 import libsumo
 import numpy as np
 
-from aegis.envs.scenarios.base import route_path
-from aegis.envs.scenarios.dos_common import DOSScenario
+from aegis.envs.scenarios.dos_common import VehicleDOS
 from aegis.envs.sumo_session import SumoSession
 
 
-class DOS3(DOSScenario):
+class DOS3(VehicleDOS):
     """The junction's signal is off (priority rules). A truck or bus stands in the opposite
     lane just past the junction and hides the road to the left, from which a car crosses
-    without yielding, timed to meet the ego in the junction. The ego must slow while passing.
+    without yielding, timed to meet the ego in the junction (see
+    :mod:`aegis.envs.scenarios.dos_common`). The ego must slow while passing.
     """
 
     name = "dos3"
@@ -30,25 +30,12 @@ class DOS3(DOSScenario):
             "hidden_start": rng.uniform(30.0, 45.0),
             "ego_speed": rng.uniform(6.0, 9.0),
             "ego_start": rng.uniform(40.0, 60.0),
-            "timing": rng.uniform(0.98, 1.15),
+            "timing": rng.uniform(0.9, 1.0),
         }
 
-    def setup(self) -> None:
-        super().setup()
-        self._hidden = {}
-        for lane in (1, 2):
-            p, _ = route_path(self.net, ["WC", "CE"], lane)
-            self._hidden[lane] = (p, *self.conflict(p))
-        self._wc_len = self.net.getEdge("WC").getLength()
-
-    def conflict_s(self) -> float:
-        return self._hidden[self.params["hidden_lane"]][1]
-
-    def hidden_travel_time(self) -> float:
+    def hidden_route(self) -> tuple[list[str], int, float]:
         p = self.params
-        _, _, s_on = self._hidden[p["hidden_lane"]]
-        start = self._wc_len - p["hidden_start"]
-        return max(s_on - start, 0.0) / p["hidden_speed"]
+        return ["WC", "CE"], p["hidden_lane"], p["hidden_start"]
 
     def place(self, sim: SumoSession, rng: np.random.Generator) -> None:
         libsumo.trafficlight.setProgram("C", "off")
@@ -65,16 +52,3 @@ class DOS3(DOSScenario):
             speed_mode=0,
         )
         libsumo.vehicle.setSpeed("blocker", 0.0)
-
-    def release(self, sim: SumoSession) -> None:
-        p = self.params
-        sim.add_vehicle(
-            "hidden",
-            ["WC", "CE"],
-            type_id="car",
-            lane=p["hidden_lane"],
-            pos=self._wc_len - p["hidden_start"],
-            speed=0.0,
-            speed_mode=0,
-        )
-        libsumo.vehicle.setSpeed("hidden", p["hidden_speed"])

@@ -1,14 +1,29 @@
 """Shared machinery of the four Drive-in-Occlusion (DOS) scenarios (after ReasonNet's DOS).
 
 Each DOS scenario has a seeded table of 25 cases (geometry, speeds, timing); cases 0–4 are
-the training cases and 5–24 the evaluation cases, as in ReasonNet and the paper. A hidden
-actor (pedestrian or vehicle) is released by a *trigger*: when the ego, at its current speed,
-would reach the conflict point after ``timing`` × the actor's own travel time to it. Three
+the training cases and 5–24 the evaluation cases, as in ReasonNet and the paper. Three
 cameras: front and ±60°.
+
+**How the hidden actor is timed** (why blind driving fails). A hidden actor (pedestrian or
+vehicle) follows a fixed path that crosses the ego's path at the *conflict point*. It is in
+the scene from the first step. Until it reaches its *commit point* — the point where it
+leaves the occluder's shadow (the kerb of the ego's lane for a pedestrian, the stop line for
+a vehicle) — it keeps adapting its speed to the ego, as CARLA's scenario runner adapts a
+hidden actor's start: it aims to reach the conflict point ``timing`` × the time the ego's
+box centre needs to get there, predicted from the ego's speed *and acceleration* (capped at
+the ego's top speed). From the commit point on it keeps its speed, whatever the ego does.
+
+So a driver that ignores the cameras arrives with the actor, at any constant throttle, and
+crashes; a driver that slows near the occluders makes the actor emerge while it is still
+far enough away to stop, and a driver that reacts when the actor appears stops in time. An
+actor that can no longer make the meeting (the ego came too fast for its top speed) stops
+and waits until the ego has passed: it never walks or drives into the side of an ego that is
+already across its path.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, Literal
 
 import libsumo
@@ -55,7 +70,7 @@ class DOSScenario(Scenario):
     @classmethod
     def default_config(cls) -> dict[str, Any]:
         cfg = super().default_config()
-        cfg.update(time_limit=250, goal_after=15.0)
+        cfg.update(time_limit=300, goal_after=15.0)
         cfg["reward"]["idle"] = -0.2
         return cfg
 
@@ -103,7 +118,6 @@ class DOSScenario(Scenario):
         idx = self.case if self.case is not None else int(rng.choice(self.split_cases()))
         self.active_case = idx
         self.params = dict(self.cases[idx])
-        v0 = self.params["ego_speed"]
         start = self._sm_len - self.params["ego_start"]
         sim.add_vehicle(
             "ego",
@@ -111,39 +125,36 @@ class DOSScenario(Scenario):
             type_id="ego",
             lane=self.ego_lane(),
             pos=start,
-            speed=v0,
+            speed=self.params["ego_speed"],
             speed_mode=0,
         )
-        self._triggered = False
-        self.walker = None
+        self._v_prev: float | None = None
         self.place(sim, rng)
+        self.hidden = self.spawn_hidden(sim)
 
     def place(self, sim: SumoSession, rng: np.random.Generator) -> None:
-        """Insert the occluders (and pre-placed actors) of the case."""
+        """Insert the occluders (and other pre-placed actors) of the case."""
 
-    def release(self, sim: SumoSession) -> None:
-        """Insert the hidden actor (called once, at the trigger)."""
-
-    def hidden_travel_time(self) -> float:
-        """Time the hidden actor needs from its spawn to the conflict point [s]."""
+    def spawn_hidden(self, sim: SumoSession) -> HiddenActor:
+        """Insert the hidden actor at its start and return its controller."""
         raise NotImplementedError
 
-    def conflict_s(self) -> float:
-        """Ego-path arc length of the conflict point [m]."""
-        raise NotImplementedError
+    @property
+    def hidden_id(self) -> str:
+        """Simulator id of the hidden actor."""
+        return self.hidden.aid
 
     def control(self, sim: SumoSession, world: WorldSnapshot, step: int) -> None:
-        walker = getattr(self, "walker", None)
-        if walker is not None and self._triggered:
-            walker.advance(sim)
-        if self._triggered:
-            return
-        s_ego = float(self.path.project(world.ego.xy[None])[0][0])
-        dist = self.conflict_s() - s_ego
-        v = max(world.ego.speed, 1.0)
-        if dist / v <= self.params["timing"] * self.hidden_travel_time() or dist < 5.0:
-            self._triggered = True
-            self.release(sim)
+        ego = world.ego
+        dt = sim.step_length
+        accel = 0.0 if self._v_prev is None else (ego.speed - self._v_prev) / dt
+        self._v_prev = ego.speed
+        s_ego = float(self.path.project(ego.xy[None])[0][0])
+        front_to_conflict = self.hidden.ego_s_conflict - (s_ego + 0.5 * ego.length)
+        t_ego = arrival_time(
+            front_to_conflict, ego.speed, accel, v_max=self.config["ego"]["max_speed"]
+        )
+        self.hidden.advance(sim, world, t_ego, dt)
 
     def set_signals(self, *, ns_green: bool) -> None:
         """Green for the ego's N–S axis, red for the E–W roads and the crosswalks."""
@@ -180,25 +191,107 @@ class DOSScenario(Scenario):
         return self.speed_to_action(v, cruise)
 
 
-class Walker:
-    """A pedestrian scripted along a polyline at constant speed (a SUMO person moved with
-    ``moveToXY``, so SUMO's crossing-collision check still sees it)."""
+def arrival_time(dist: float, v: float, accel: float, *, v_max: float) -> float:
+    """Time [s] to cover ``dist`` [m] from speed ``v`` [m/s] at constant ``accel`` [m/s²]
+    up to ``v_max`` [m/s]; ``inf`` when the motion stops first (or never starts)."""
+    if dist <= 0.0:
+        return math.inf
+    if accel > 1e-3:
+        t_cap = max(v_max - v, 0.0) / accel
+        d_cap = v * t_cap + 0.5 * accel * t_cap * t_cap
+        if dist <= d_cap:
+            return (-v + math.sqrt(v * v + 2.0 * accel * dist)) / accel
+        return t_cap + (dist - d_cap) / v_max
+    if accel < -1e-3:
+        d_stop = v * v / (-2.0 * accel)
+        if dist >= d_stop:
+            return math.inf
+        return (v - math.sqrt(max(v * v + 2.0 * accel * dist, 0.0))) / -accel
+    return dist / v if v > 1e-3 else math.inf
 
-    def __init__(self, pid: str, path: Path, speed: float) -> None:
-        self.pid, self.path, self.speed, self.s = pid, path, float(speed), 0.0
 
-    def spawn(self, sim: SumoSession, edge: str) -> None:
-        sim.add_walker(self.pid, edge, self.path.point_at(0.0), self.path.heading_at(0.0))
+class HiddenActor:
+    """The occluded actor of a DOS case on its path (see the module docstring).
 
-    def advance(self, sim: SumoSession) -> None:
-        self.s = min(self.s + self.speed * sim.step_length, self.path.length)
-        moving = self.speed if self.s < self.path.length else 0.0
-        sim.move_person(self.pid, self.path.point_at(self.s), self.path.heading_at(self.s), moving)
+    Args:
+        aid: simulator id.
+        path: its path [m].
+        s_conflict: arc length on ``path`` of the conflict point [m].
+        s_commit: arc length where it leaves the occluder's shadow [m].
+        ego_s_conflict: arc length of the conflict point on the ego's path [m].
+        timing: it aims to reach the conflict point at ``timing`` × the ego's predicted
+            arrival there (the ego's front bumper) [1]; < 1 means just before the ego.
+        v_max: top speed while adapting [m/s].
+        v_min: least speed once committed [m/s].
+        accel: speed change limit [m/s²].
+        pedestrian: moved by the scenario (``moveToXY``) rather than driven by SUMO.
+    """
+
+    def __init__(
+        self,
+        aid: str,
+        path: Path,
+        *,
+        s_conflict: float,
+        s_commit: float,
+        ego_s_conflict: float,
+        timing: float,
+        v_max: float,
+        v_min: float,
+        accel: float,
+        pedestrian: bool,
+        s0: float = 0.0,
+    ) -> None:
+        if not 0.0 <= s_commit <= s_conflict:
+            raise ValueError(f"{aid}: need 0 <= s_commit <= s_conflict, got {s_commit!r}")
+        self.aid, self.path, self.pedestrian = aid, path, pedestrian
+        self.s_conflict, self.s_commit, self.ego_s_conflict = s_conflict, s_commit, ego_s_conflict
+        self.timing, self.v_max, self.v_min, self.accel = timing, v_max, v_min, accel
+        self.s, self.v = float(s0), 0.0
+        self.committed = False
+        #: simulation time at which it reached the conflict point [s] (None: not yet)
+        self.reached_at: float | None = None
+
+    def target_speed(self, t_ego: float) -> float:
+        """Speed [m/s] that meets the ego at the conflict point, 0 when no meeting is
+        possible (the ego stops first or is already there)."""
+        if self.committed:
+            return max(self.v, self.v_min)
+        if not math.isfinite(t_ego):
+            return 0.0
+        remaining = self.s_conflict - self.s
+        return remaining / max(self.timing * t_ego, 1e-3)
+
+    def advance(self, sim: SumoSession, world: WorldSnapshot, t_ego: float, dt: float) -> None:
+        """Set this step's speed from the ego's predicted arrival ``t_ego`` [s]."""
+        if not self.pedestrian:
+            if self.aid not in world.actors.ids:
+                return  # not inserted yet
+            i = world.actors.index(self.aid)
+            self.s = float(self.path.project(world.actors.xy[i : i + 1])[0][0])
+        if not self.committed and self.s >= self.s_commit and math.isfinite(t_ego):
+            # commit only on schedule: an actor too late for the meeting waits instead
+            self.committed = self.target_speed(t_ego) <= self.v_max
+        want = min(self.target_speed(t_ego), self.v_max)
+        if not self.committed and self.s >= self.s_commit:
+            want = 0.0
+        dv = min(max(want - self.v, -self.accel * dt), self.accel * dt)
+        self.v = max(self.v + dv, 0.0)
+        if self.reached_at is None and self.s >= self.s_conflict:
+            self.reached_at = sim.time
+        if self.pedestrian:
+            self.s = min(self.s + self.v * dt, self.path.length)
+            moving = self.v if self.s < self.path.length else 0.0
+            xy, yaw = self.path.point_at(self.s), self.path.heading_at(self.s)
+            sim.move_person(self.aid, xy, yaw, moving)
+        else:
+            libsumo.vehicle.setSpeed(self.aid, self.v)
 
 
 class PedestrianDOS(DOSScenario):
     """A DOS scenario whose hidden actor is a pedestrian crossing at the mid-block crossing
-    ``M``: subclasses say where it starts (:meth:`walk_start`)."""
+    ``M``: subclasses say where it starts (:meth:`walk_start`). It commits at ``emerge``
+    metres (case parameter) beyond the kerb of the ego's lane."""
 
     pedestrians = True
 
@@ -209,26 +302,66 @@ class PedestrianDOS(DOSScenario):
     def setup(self) -> None:
         super().setup()
         self._cross = crossing_path(self.net, "M")
+        self._half_lane = 0.5 * self.net.getEdge("SM").getLanes()[self.ego_lane()].getWidth()
 
     def _walk(self) -> Path:
         edge, pos, from_east = self.walk_start()
         start, _ = self.lane_point(edge, 0, pos)
         return walk_path(start, self._cross, from_east=from_east)
 
-    def populate(self, sim: SumoSession, rng: np.random.Generator) -> None:
-        super().populate(sim, rng)
-        self._s_conf, s_on = self.conflict(self._walk())
-        self._ped_time = s_on / self.params["ped_speed"]
+    def spawn_hidden(self, sim: SumoSession) -> HiddenActor:
+        p = self.params
+        walk = self._walk()
+        s_conf_ego, s_conf = self.conflict(walk)
+        # commit where the walk comes within (half a lane + emerge) of the ego's lane centre
+        ss = np.arange(0.0, s_conf, 0.05)
+        _, lat = self.path.project(walk.point_at(ss))
+        out = (np.abs(lat) > self._half_lane + p["emerge"]).nonzero()[0]
+        s_commit = float(ss[out[-1]]) if out.size else 0.0
+        hidden = HiddenActor(
+            "ped",
+            walk,
+            s_conflict=s_conf,
+            s_commit=s_commit,
+            ego_s_conflict=s_conf_ego,
+            timing=p["timing"],
+            v_max=4.0,
+            v_min=p["ped_speed"],
+            accel=4.0,
+            pedestrian=True,
+        )
+        sim.add_walker("ped", self.walk_start()[0], walk.point_at(0.0), walk.heading_at(0.0))
+        return hidden
 
-    def conflict_s(self) -> float:
-        return self._s_conf
 
-    def hidden_travel_time(self) -> float:
-        return self._ped_time
+class VehicleDOS(DOSScenario):
+    """A DOS scenario whose hidden actor is a car on ``hidden_route`` that commits at the
+    stop line of its first edge (then runs through the junction at constant speed)."""
 
-    def release(self, sim: SumoSession) -> None:
-        self.walker = Walker("ped", self._walk(), self.params["ped_speed"])
-        self.walker.spawn(sim, self.walk_start()[0])
+    def hidden_route(self) -> tuple[list[str], int, float]:
+        """(edges, lane index, start: distance before the stop line [m])."""
+        raise NotImplementedError
+
+    def spawn_hidden(self, sim: SumoSession) -> HiddenActor:
+        edges, lane, start = self.hidden_route()
+        path, _ = route_path(self.net, edges, lane)
+        s_conf_ego, s_conf = self.conflict(path)
+        stop_line = self.net.getEdge(edges[0]).getLanes()[lane].getLength()
+        pos = stop_line - start
+        sim.add_vehicle("hidden", edges, type_id="car", lane=lane, pos=pos, speed=0.0, speed_mode=0)
+        return HiddenActor(
+            "hidden",
+            path,
+            s_conflict=s_conf,
+            s_commit=min(stop_line, s_conf),
+            ego_s_conflict=s_conf_ego,
+            timing=self.params["timing"],
+            v_max=20.0,
+            v_min=self.params["hidden_speed"],
+            accel=6.0,
+            pedestrian=False,
+            s0=pos - 2.25,
+        )
 
 
 def parked_actor(xy: np.ndarray, yaw: float, inst: int, *, van: bool) -> Actors:
@@ -268,7 +401,10 @@ __all__ = [
     "N_CASES",
     "TRAIN_CASES",
     "DOSScenario",
-    "Walker",
+    "HiddenActor",
+    "PedestrianDOS",
+    "VehicleDOS",
+    "arrival_time",
     "crossing_path",
     "parked_actor",
     "route_path",
