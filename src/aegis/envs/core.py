@@ -30,12 +30,28 @@ ATTENTION_SIZE = (72, 128)  # (H, W) [px]
 
 
 def gap_reward(t_gap: float) -> float:
-    """Paper Eq. 2: ``T_gap`` in [1, 2] s is rewarded, shorter or longer gaps penalised."""
+    """Paper Eq. 2 on a time gap ``t_gap`` [s]: [1, 2] s is rewarded, shorter or longer
+    gaps penalised (at most −10)."""
     if 1.0 <= t_gap <= 2.0:
         return float(t_gap)
     if t_gap < 1.0:
         return float(max(-1.0 / max(t_gap, 1e-6), -10.0))
     return float(max(-t_gap, -10.0))
+
+
+def following_reward(gap: float, speed: float, *, standstill: float, stop_speed: float) -> float:
+    """Our reading of paper Eq. 2 for a bumper ``gap`` [m] at ego ``speed`` [m/s].
+
+    The time gap is the time the ego needs to close the gap down to a ``standstill``
+    distance [m], ``(gap − standstill) / speed``, scored by :func:`gap_reward`. A stopped ego
+    (below ``stop_speed``) has no time gap: waiting at least ``standstill`` behind a stopped
+    lead scores 0, closer −10. (Read literally, ``gap / speed`` → ∞ gives −10 per step to an
+    ego that waits safely behind a stopped lead, which makes a −100 crash cheaper than ten
+    steps of waiting.)
+    """
+    if speed < stop_speed:
+        return 0.0 if gap >= standstill else -10.0
+    return gap_reward(max(gap - standstill, 0.0) / speed)
 
 
 @dataclass
@@ -245,10 +261,14 @@ class DrivingCore:
             travelled >= gd if gd is not None else self._s_ego >= self.scenario.goal_s()
         )
         stopped = ego.speed < self.cfg["stop_speed"]
-        if gap >= DISTANCE_MAX:
-            r_gap = 0.0
-        else:
-            r_gap = gap_reward(gap / ego.speed) if ego.speed > 1e-6 else -10.0
+        r_gap = 0.0
+        if gap < DISTANCE_MAX:
+            r_gap = following_reward(
+                gap,
+                ego.speed,
+                standstill=self.cfg["standstill_gap"],
+                stop_speed=self.cfg["stop_speed"],
+            )
         terms = {"goal": float(goal), "collision": float(hit), "idle": float(stopped), "gap": r_gap}
         return StepInfo(ttc, gap, ego.speed, travelled, hit, goal, terms)
 

@@ -115,6 +115,7 @@ class Scenario(ABC):
             "reward": {"goal": 100.0, "collision": -100.0, "idle": -1.0, "gap": 0.0},
             "ego": {"max_accel": 3.0, "max_brake": 8.0, "max_speed": 15.0},  # [m/s², m/s]
             "stop_speed": 0.1,  # below this the ego counts as stopped [m/s]
+            "standstill_gap": 2.0,  # [m] the time gap of the gap term counts beyond it
             "goal_distance": None,  # [m] of ego travel; None → scenario goal point
         }
 

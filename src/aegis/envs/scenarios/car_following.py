@@ -28,7 +28,7 @@ class CarFollowing(Scenario):
         cfg = super().default_config()
         cfg.update(
             time_limit=600,
-            goal_distance=150.0,
+            goal_distance=120.0,
             lead={
                 "max_speed": 8.0,
                 "min_cruise": 3.0,
@@ -40,6 +40,7 @@ class CarFollowing(Scenario):
             },  # [s], [m]
         )
         cfg["reward"]["gap"] = 1.0
+        cfg["reward"]["idle"] = -0.1
         return cfg
 
     def ego_route(self) -> list[str]:
@@ -100,7 +101,7 @@ class CarFollowing(Scenario):
         s_lead, _ = self.path.project(a.xy[i : i + 1])
         gap = float(s_lead[0] - s_ego) - 0.5 * (a.length[i] + world.ego.length)
         v, dv = world.ego.speed, world.ego.speed - float(a.speed[i])
-        a_max, b, s0, headway, v0 = 2.5, 3.0, 4.0, 1.5, 12.0
+        a_max, b, s0, headway, v0 = 2.5, 3.0, 2.5, 1.5, 12.0
         s_star = s0 + max(0.0, v * headway + v * dv / (2 * np.sqrt(a_max * b)))
         acc = a_max * (1 - (v / v0) ** 4 - (s_star / max(gap, 0.1)) ** 2)
         return self.accel_to_action(acc)

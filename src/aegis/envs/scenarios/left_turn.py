@@ -28,6 +28,7 @@ class LeftTurn(Scenario):
     @classmethod
     def default_config(cls) -> dict[str, Any]:
         cfg = super().default_config()
+        cfg["reward"]["idle"] = -0.2
         cfg.update(
             time_limit=300,
             oncoming={
@@ -38,9 +39,13 @@ class LeftTurn(Scenario):
                 "first_arrival": [1.0, 4.0],
             },
             # [m/s], [vehicles], [s], [s], first vehicle at the conflict point [s]
-            start_distance=[14.0, 22.0],
-            start_speed=[0.0, 3.0],  # before the junction [m, m/s]
+            # the ego's box centre to the first conflict point [m], its speed [m/s]: measured
+            # to the conflict, not to the stop line, so that a blind driver needs the same
+            # time to reach the stream in every town
+            start_distance=[24.0, 32.0],
+            start_speed=[0.0, 3.0],
             goal_after=12.0,  # [m] into the exit edge
+            warmup=8.0,  # [s] of oncoming traffic before the ego appears
         )
         return cfg
 
@@ -81,30 +86,30 @@ class LeftTurn(Scenario):
     def populate(self, sim: SumoSession, rng: np.random.Generator) -> None:
         c = self.config
         oc = c["oncoming"]
-        sc_len = self.net.getEdge("SC").getLength()
-        pos = sc_len - rng.uniform(*c["start_distance"])
-        sim.add_vehicle(
-            "ego",
-            self.ego_route(),
-            type_id="ego",
-            lane=self.ego_lane(),
-            pos=pos,
-            speed=rng.uniform(*c["start_speed"]),
-            speed_mode=0,
-        )
+        s_first = min(conf[0] for conf in self._conflicts.values())
+        ego_pos = s_first - rng.uniform(*c["start_distance"]) + 2.25  # SUMO places the front
+        ego_speed = rng.uniform(*c["start_speed"])
         v = float(rng.uniform(*oc["speed"]))
-        horizon = c["time_limit"] * c["step_length"]
+        warm = c["warmup"]
+        horizon = warm + c["time_limit"] * c["step_length"]
         # one stream (each platoon in a random lane), timed so that its first vehicle meets a
-        # hurried ego in the junction
+        # hurried ego in the junction. ``t`` is a vehicle's arrival at its own lane's conflict
+        # point after the ego appears, shifted by the time a hurried ego (6 m/s) needs from
+        # the first conflict point to that lane's; spawns happen at the start of the oncoming
+        # edge (front 4.5 m in). The stream runs ``warmup`` seconds before the ego appears, so
+        # vehicles that are already inside the junction then are really there (an edge
+        # position cannot place them) — in a large junction as in a small one.
         self._schedule: list[tuple[float, int]] = []
-        s_conf = min(c[1] for c in self._conflicts.values())
-        t = float(rng.uniform(*oc["first_arrival"])) - (s_conf - 4.5) / v
+        t = float(rng.uniform(*oc["first_arrival"]))
         while t < horizon:
             lane = int(rng.choice(self._on_lanes))
+            s_ego_conf, s_on_conf = self._conflicts[lane]
+            lead_time = (s_on_conf - 4.5) / v - (s_ego_conf - s_first) / 6.0
             for _ in range(int(rng.integers(oc["platoon"][0], oc["platoon"][1] + 1))):
-                self._schedule.append((t, lane))
+                self._schedule.append((warm + t - lead_time, lane))
                 t += float(rng.uniform(*oc["headway"]))
             t += float(rng.uniform(*oc["gap"]))
+        self._schedule.sort()
         self._v_on = v
         self._lane_of: dict[str, int] = {}
         self._n = 0
@@ -117,6 +122,18 @@ class LeftTurn(Scenario):
             else:
                 pending.append((t_k, lane))
         self._schedule = pending
+        for _ in range(round(warm / sim.step_length)):
+            self.control(sim, None, 0)
+            sim.step()
+        sim.add_vehicle(
+            "ego",
+            self.ego_route(),
+            type_id="ego",
+            lane=self.ego_lane(),
+            pos=ego_pos,
+            speed=ego_speed,
+            speed_mode=0,
+        )
 
     def _spawn(self, sim: SumoSession, lane: int, front: float) -> None:
         vid = f"on{self._n}"
