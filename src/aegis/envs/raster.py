@@ -18,6 +18,7 @@ import numpy as np
 
 from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec
+from aegis.envs.depth_order import depth_order
 from aegis.envs.world import Actors, EgoState, StaticScene
 
 _MAX_K = 8  # most footprint vertices of a prism
@@ -330,61 +331,49 @@ class Rasteriser:
         rec = rec[:, idx]
         h = hv[..., idx]
         whole = zmin[idx] > _NEAR
-        every = bool(_all(whole))
-        iw = None if every else whole.nonzero()[0]
-        q = h if every else h[..., iw]
-        uvf = q[:2] / q[2]  # (2, 2K, m)
-        # fixed point, (m, 2K, 2) for OpenCV
-        uv = np.ascontiguousarray((uvf * float(1 << _SHIFT)).transpose(2, 1, 0), dtype=np.int32)
-        # convex image polygon of each object in front of the near plane
-        poly_w = list(map(cv2.convexHull, uv))
-        if uv.shape[0]:
-            # polygons reaching far outside the image are slow to fill: clip them exactly
-            far = _max(np.abs(uvf).reshape(-1, uv.shape[0]), axis=0) > self._far[k]
-            for j in far.nonzero()[0].tolist():
-                poly_w[j] = self._clip_poly(uvf[:, :, j].T, k)
-        if every:
-            self._paint(poly_w, rec, c, dst, dst_i)
-            return
         polys: list[np.ndarray | None] = [None] * idx.size
-        for i, pts in zip(iw.tolist(), poly_w, strict=True):
-            polys[i] = pts
+        # image boxes (u0, v0, u1, v1) [px] for the depth order; objects cut by the near
+        # plane may reach anywhere
+        box = np.empty((4, idx.size))
+        box[:2], box[2:] = -np.inf, np.inf
+        iw = whole.nonzero()[0]
+        if iw.size:
+            q = h[..., iw]
+            uvf = q[:2] / q[2]  # (2, 2K, m)
+            box[:2, iw], box[2:, iw] = _min(uvf, axis=1), _max(uvf, axis=1)
+            # fixed point, (m, 2K, 2) for OpenCV
+            uv = np.ascontiguousarray((uvf * float(1 << _SHIFT)).transpose(2, 1, 0), dtype=np.int32)
+            # polygons reaching far outside the image are slow to fill: clip them exactly
+            far = _max(np.abs(uvf).reshape(-1, iw.size), axis=0) > self._far[k]
+            for j, i in enumerate(iw.tolist()):
+                polys[i] = self._clip_poly(uvf[:, :, j].T, k) if far[j] else cv2.convexHull(uv[j])
         # near-plane-straddling objects: clip, then project
         for i in (~whole).nonzero()[0].tolist():
             uv_i = self._clip_near(h[:, :, i])
             if uv_i.shape[0] >= 3:
                 polys[i] = self._clip_poly(uv_i, k)
-        self._paint(polys, rec, c, dst, dst_i)
+        order = depth_order(rec, verts[:2, : self._k, idx], box, c)
+        self._paint(polys, order, rec, dst, dst_i)
 
     @staticmethod
     def _paint(
         polys: list[np.ndarray | None],
+        order: list[int],
         rec: np.ndarray,
-        c: np.ndarray,
         dst: np.ndarray,
         dst_i: np.ndarray | None,
     ) -> None:
-        """Fill the polygons far → near (by the distance of each record's footprint centre
-        to the camera centre ``c`` [m]), one convex fill per convex polygon. (One fillPoly
-        call for several polygons would be fewer calls, but OpenCV fills the polygons of one
-        call even-odd: where two same-class objects overlapped, the overlap stayed
-        unpainted.)"""
-        dist = _sum((rec[:2] - c[:2, None]) ** 2, axis=0)
-        order = (-dist).argsort(kind="stable").tolist()
-        cls_l = rec[_CLS].tolist()
-        fill, line = cv2.fillConvexPoly, cv2.LINE_8
-        if dst_i is None:
-            for j in order:
-                pts = polys[j]
-                if pts is not None:
-                    fill(dst, pts, cls_l[j], line, _SHIFT)
-            return
-        inst_l = rec[_INST].tolist()
+        """Fill the polygons in ``order`` (far to near), one convex fill per polygon. (One
+        fillPoly call for several polygons would be fewer calls, but OpenCV fills the
+        polygons of one call even-odd: where two same-class objects overlapped, the overlap
+        stayed unpainted.)"""
+        cls_l, inst_l = rec[_CLS].tolist(), rec[_INST].tolist()
         for j in order:
             pts = polys[j]
             if pts is not None:
-                fill(dst, pts, cls_l[j], line, _SHIFT)
-                fill(dst_i, pts, inst_l[j], line, _SHIFT)
+                cv2.fillConvexPoly(dst, pts, cls_l[j], cv2.LINE_8, _SHIFT)
+                if dst_i is not None:
+                    cv2.fillConvexPoly(dst_i, pts, inst_l[j], cv2.LINE_8, _SHIFT)
 
     def _clip_poly(self, uv: np.ndarray, k: int) -> np.ndarray | None:
         """Convex hull of image points clipped to a guard band around camera ``k``'s image
