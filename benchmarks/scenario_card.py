@@ -3,9 +3,8 @@
     python benchmarks/scenario_card.py [--scenarios dos1 left_turn] [--episodes 10] [--jobs 2]
         [--json card.json]
 
-For every scenario × town it drives: constant actions 0.3 / 0.6 / 1.0, full brake (−1), the
-scripted driver with privileged state (``expert``) and the pixel-only reference driver
-(``pixels``: reads nothing but the policy's semantic camera frames). DOS rows run the 20
+For every scenario × town it drives: constant actions 0.3 / 0.6 / 1.0, full brake (−1) and
+the scripted driver with privileged state (``expert``). DOS rows run the 20
 evaluation cases (cases 5–24), the other scenarios ``--episodes`` seeds. Each row prints
 success / collision rates and the mean return; DOS rows also print how long before the hidden
 actor reaches the conflict point it first becomes visible (time from its first visible pixel
@@ -23,7 +22,7 @@ import multiprocessing as mp
 import statistics
 import sys
 
-POLICIES = ("1.0", "0.6", "0.3", "-1", "expert", "pixels")
+POLICIES = ("1.0", "0.6", "0.3", "-1", "expert")
 SCENARIO_ORDER = ("car_following", "left_turn", "dos1", "dos2", "dos3", "dos4")
 
 
@@ -44,25 +43,13 @@ def _run(job: tuple[str, str, int, tuple[str, ...]]) -> dict:
     try:
         for pol in policies:
             out = {"goal": [], "collision": [], "return": [], "warning": []}
-            driver = None
-            if pol == "pixels":
-                from aegis.envs.pixel_driver import PixelDriver
-
-                driver = PixelDriver(name, core.cameras)
             for case, seed in runs:
                 if dos:
                     scenario.case = case
                 obs, _ = core.reset(seed)
-                if driver is not None:
-                    driver.reset()
                 total, seen_at = 0.0, None
                 while True:
-                    if pol == "expert":
-                        a = core.expert_action()
-                    elif pol == "pixels":
-                        a = driver.act(obs["pixels"], core.world.ego.speed)
-                    else:
-                        a = float(pol)
+                    a = core.expert_action() if pol == "expert" else float(pol)
                     obs, r, term, trunc, info = core.step(a)
                     total += r
                     actors = core.world.actors
@@ -101,7 +88,7 @@ def format_card(results: list[dict]) -> str:
     ]
     for res in results:
         for pol, row in res["rows"].items():
-            label = {"expert": "scripted", "pixels": "pixel-only", "-1": "full brake"}.get(
+            label = {"expert": "scripted", "-1": "full brake"}.get(
                 pol, f"constant {pol}"
             )
             warn = ""

@@ -213,3 +213,74 @@ def test_gap_reward_matches_paper_eq2():
 def test_unknown_config_key_raises():
     with pytest.raises(ValueError, match=r"unknown config key 'reward\.speed'"):
         make_scenario("left_turn", config={"reward": {"speed": 1.0}})
+
+
+def _outcomes(core, policy, runs):
+    """(goals, collisions, mean return) of ``policy`` over ``runs`` (case or None, seed)."""
+    goals = crashes = 0
+    total = 0.0
+    for case, seed in runs:
+        if case is not None:
+            core.scenario.case = case
+        r = _episode(core, policy, seed)
+        goals += r["goal"]
+        crashes += r["collision"]
+        total += r["return"]
+    return goals, crashes, total / len(runs)
+
+
+@pytest.mark.parametrize("name", ["dos1", "dos2", "dos3", "dos4"])
+def test_blind_driving_fails_in_dos_and_the_scripted_driver_does_not(core_factory, name):
+    """Item 1 of the honest benchmark, on six evaluation cases: constant throttles crash in
+    most of them, the scripted driver reaches the goal, stopping never does."""
+    core = core_factory(name, town="test", case=5)
+    runs = [(c, 0) for c in (5, 8, 11, 14, 17, 23)]
+    expert = _outcomes(core, lambda c: c.expert_action(), runs)
+    assert expert[0] == 6, expert
+    for throttle in (0.3, 1.0):
+        goals, crashes, ret = _outcomes(core, lambda c, a=throttle: a, runs)
+        assert crashes >= 4, (throttle, goals, crashes)
+        assert ret < expert[2]
+    goals, crashes, ret = _outcomes(core, lambda c: -1.0, runs[:1])
+    assert goals == 0 and crashes == 0 and -100.0 < ret < expert[2]
+
+
+@pytest.mark.parametrize("name", ["car_following", "left_turn"])
+def test_rewards_rank_the_scripted_driver_first_and_waiting_above_crashing(core_factory, name):
+    """Item 2: the scripted driver's mean return beats every constant action and stopping
+    for good; stopping for good costs less than a crash."""
+    core = core_factory(name)
+    runs = [(None, s) for s in range(3)]
+    expert = _outcomes(core, lambda c: c.expert_action(), runs)
+    brake = _outcomes(core, lambda c: -1.0, runs[:1])
+    assert brake[0] == 0 and brake[1] == 0
+    assert brake[2] > core.cfg["reward"]["collision"]
+    for throttle in (0.3, 0.6, 1.0):
+        other = _outcomes(core, lambda c, a=throttle: a, runs)
+        assert other[2] < expert[2], (throttle, other, expert)
+    assert brake[2] < expert[2]
+
+
+def test_waiting_behind_a_stopped_lead_is_not_a_time_gap_penalty():
+    """Eq. 2 read with a standstill distance: waiting safely scores 0, closer than it −10."""
+    from aegis.envs.core import following_reward
+
+    kw = {"standstill": 2.0, "stop_speed": 0.1}
+    assert following_reward(6.0, 0.0, **kw) == 0.0
+    assert following_reward(1.0, 0.0, **kw) == -10.0
+    assert following_reward(2.0 + 1.5 * 8.0, 8.0, **kw) == pytest.approx(1.5)
+    assert following_reward(2.0 + 4.0 * 8.0, 8.0, **kw) == pytest.approx(-4.0)
+
+
+@pytest.mark.parametrize("name", ["left_turn", "dos3"])
+def test_blind_driver_does_equally_well_in_both_towns(core_factory, name):
+    """Item 5 (parity) on a few episodes: constant full throttle's success in the test town
+    within 0.25 of the train town's (the card measures ±0.15 on 20 episodes)."""
+    rates = []
+    for town in ("train", "test"):
+        dos = name.startswith("dos")
+        core = core_factory(name, town=town, **({"case": 5} if dos else {}))
+        runs = [(c, 0) for c in (5, 9, 13, 17)] if dos else [(None, s) for s in range(6)]
+        goals, _, _ = _outcomes(core, lambda c: 1.0, runs)
+        rates.append(goals / len(runs))
+    assert abs(rates[0] - rates[1]) <= 0.25, rates
