@@ -1,4 +1,4 @@
-# TD3 on the car-following scenario: paper hyperparameters (DESIGN §6) except τ, the decision
+# TD3 on the car-following scenario: paper hyperparameters (docs/training.md) except τ, the decision
 # every 4 SUMO steps and the scripted-driver warm-up (README "Training")
 method: aegis
 total_frames: 100000

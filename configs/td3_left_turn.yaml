@@ -1,4 +1,4 @@
-# TD3 on the unprotected left turn: paper hyperparameters (DESIGN §6) except τ, the decision
+# TD3 on the unprotected left turn: paper hyperparameters (docs/training.md) except τ, the decision
 # every 4 SUMO steps and the scripted-driver warm-up (README "Training"); ~12 min to ≥ 0.8 success
 method: aegis
 total_frames: 20000

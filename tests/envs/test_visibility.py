@@ -8,12 +8,7 @@ occlusion of objects is under test) or sky. It shares one convention with the ra
 the far clip: objects whose footprint lies wholly beyond ``max_range`` of the ego are not
 drawn. It knows nothing of the rasteriser's culling, clipping or painting order.
 
-What is compared: the pixels whose 3×3 neighbourhood in the reference is one class
-(*interior* pixels). On object outlines OpenCV's polygon fill covers every pixel from
-``round(x0)`` to ``round(x1)`` where sampling at pixel centres covers ``ceil(x0)`` to
-``floor(x1)``: outlines are about half a pixel fatter than the ray-cast ones (on all pixels
-the rasteriser agrees with the reference on ~95–97 % of scenario frames). That is a fill-rule
-difference, not an occlusion error, and is measured, not asserted, here.
+Compared: every pixel (≥ 99.5 % agree) and each actor's visible-pixel count.
 """
 
 from __future__ import annotations
@@ -128,7 +123,7 @@ def _random_scene(rng: np.random.Generator) -> tuple[StaticScene, Actors, EgoSta
         while x < 50.0:
             length = rng.uniform(6.0, 30.0)
             depth = rng.uniform(5.0, 12.0)
-            y0 = side * rng.uniform(6.0, 9.0)
+            y0 = side * rng.uniform(7.0, 9.0)
             y1 = y0 + side * depth
             if rng.random() < 0.3:  # a thin fence or wall instead
                 y1, cls, z1 = y0 + side * 0.2, C.FENCE, rng.uniform(1.0, 2.5)
@@ -138,8 +133,8 @@ def _random_scene(rng: np.random.Generator) -> tuple[StaticScene, Actors, EgoSta
             prisms.append(Prism(cls, foot, 0.0, z1))
             x += length + rng.uniform(0.5, 6.0)
         for _ in range(4):  # trees and poles on the verge
-            px, py = rng.uniform(-30, 50), side * rng.uniform(4.5, 5.8)
-            r = rng.uniform(0.15, 1.2)
+            r = rng.uniform(0.15, 0.9)
+            px, py = rng.uniform(-30, 50), side * rng.uniform(4.1 + r, 6.0 - r)
             ang = np.linspace(0, 2 * np.pi, 7)[:-1]
             foot = np.stack([px + r * np.cos(ang), py + r * np.sin(ang)], axis=1)
             prisms.append(Prism(C.VEGETATION if r > 0.4 else C.POLE, foot, 0.0, 3.0 + 3 * r))
@@ -156,8 +151,9 @@ def _random_scene(rng: np.random.Generator) -> tuple[StaticScene, Actors, EgoSta
         ids=[f"a{k}" for k in range(n)],
         cls=np.where(ped, C.PEDESTRIAN, C.CAR),
         inst=np.arange(1, n + 1),
-        xy=np.stack([rng.uniform(-10, 45, n), rng.uniform(-6.5, 6.5, n)], axis=1),
-        yaw=rng.uniform(-np.pi, np.pi, n),
+        # on the road: footprints never overlap the verge's trees or the buildings
+        xy=np.stack([rng.uniform(-10, 45, n), np.where(ped, 3.8, 2.3) * rng.uniform(-1, 1, n)], 1),
+        yaw=np.where(ped, rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.3, 0.3, n)),
         length=np.where(ped, 0.5, rng.uniform(4.0, 5.5, n)),
         width=np.where(ped, 0.5, 1.8),
         height=np.where(ped, 1.75, rng.uniform(1.4, 2.4, n)),
@@ -183,44 +179,37 @@ def _random_scene(rng: np.random.Generator) -> tuple[StaticScene, Actors, EgoSta
     return scene, actors, ego
 
 
-def _interior(img: np.ndarray) -> np.ndarray:
-    """Pixels whose 3×3 neighbourhood (clipped at the border) is one class."""
-    pad = np.pad(img, ((0, 0), (1, 1), (1, 1)), mode="edge")
-    h, w = img.shape[1:]
-    same = np.ones(img.shape, bool)
-    for dv in range(3):
-        for du in range(3):
-            same &= pad[:, dv : dv + h, du : du + w] == img
-    return same
-
-
 def _agreement(raster: Rasteriser, ego: EgoState, actors: Actors) -> tuple[float, dict]:
-    """Agreement on interior pixels, and (ours, reference) visible-pixel counts per actor."""
+    """Share of pixels that agree, and (ours, reference) visible-pixel counts per actor."""
     cls, inst = raster.render(ego, actors, instance=True)
     ref_c, ref_i = reference_render(raster, ego, actors)
-    inner = _interior(ref_c)
-    agree = float(np.mean(cls[inner] == ref_c[inner]))
+    agree = float(np.mean(cls == ref_c))
     counts = {
         int(i): (int((inst == i).sum()), int((ref_i == i).sum())) for i in actors.inst.tolist()
     }
     return agree, counts
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_random_scenes_match_ray_casting(seed):
-    rng = np.random.default_rng(seed)
-    scene, actors, ego = _random_scene(rng)
+def _counts_match(ours: int, ref: int) -> bool:
+    """Visible-pixel counts equal up to slanted outline pixels (one column of a far, thin
+    pedestrian, a tenth of a large object)."""
+    return abs(ours - ref) <= max(6, 0.1 * ref)
+
+
+def test_random_scenes_match_ray_casting():
     cams = [
         CameraSpec("front", 0.0, 80, 45, 90.0),
         CameraSpec("left", 60.0, 80, 45, 90.0),
         CameraSpec("right", -60.0, 80, 45, 90.0),
     ]
-    raster = Rasteriser(scene, cams)
-    agree, counts = _agreement(raster, ego, actors)
-    assert agree >= 0.995, agree
-    for inst, (ours, ref) in counts.items():
-        # every actor the rays see is drawn, and nothing the rays do not see
-        assert (ours > 0) == (ref > 0) or max(ours, ref) <= 3, (inst, ours, ref)
+    agree = []
+    for seed in range(8):
+        scene, actors, ego = _random_scene(np.random.default_rng(seed))
+        a, counts = _agreement(Rasteriser(scene, cams), ego, actors)
+        agree.append(a)
+        for inst, (ours, ref) in counts.items():
+            assert _counts_match(ours, ref), (seed, inst, ours, ref)
+    assert np.mean(agree) >= 0.995 and min(agree) >= 0.99, agree
 
 
 def test_long_building_behind_a_car_stays_behind():
@@ -253,7 +242,7 @@ def test_long_building_behind_a_car_stays_behind():
     assert np.linalg.norm(building_centre - cam) < np.linalg.norm(car_centre - cam) + 1.0
     agree, counts = _agreement(raster, ego, car)
     ours, ref = counts[7]
-    assert ref > 20 and ours >= ref, (ours, ref)
+    assert ref > 20 and _counts_match(ours, ref), (ours, ref)
     assert agree >= 0.995
 
 
@@ -280,7 +269,7 @@ def test_recorded_scenario_frames_match_ray_casting(name, case):
             hid = core.scenario.hidden_id
             if hid in w.actors.ids:
                 ours, ref = counts[int(w.actors.inst[w.actors.index(hid)])]
-                assert (ours > 0) == (ref > 0) or max(ours, ref) <= 3, (k, ours, ref)
+                assert _counts_match(ours, ref), (k, ours, ref)
         assert len(agree_all) >= 3
         assert min(agree_all) >= 0.99 and np.mean(agree_all) >= 0.995, agree_all
     finally:

@@ -2,18 +2,19 @@
 
 Every object the rasteriser draws is a vertical prism over a convex footprint. Along any
 camera ray the order in which the ray meets two prisms is the order in which the ray's ground
-projection meets their footprints, so a correct painter's order is a 2D question: for two
-footprints that some ray from the camera's ground position meets both of, the one that ray
-meets first is in front (for disjoint convex footprints this is the same for every such ray).
-Those "in front of" relations between footprints in front of a camera have no cycles, and a
-topological order of them paints every pixel with its nearest object.
+projection meets their footprints, so a correct painter's order is a 2D question. Two
+disjoint convex footprints have a separating line; a camera on one footprint's side of it
+sees that one in front wherever the two overlap, and a camera inside the gap between them
+sees no ray that meets both. These "in front of" relations have no cycles for footprints in
+front of a camera, and a topological order of them paints each pixel with its nearest object.
 
-Sorting by the distance of each object's centre is right except for pairs whose distance
-ranges overlap: a long building beside the road can have its centre nearer than a car parked
-in front of it. So the order starts from centre distance (far to near) and is corrected only
+Sorting by the distance of each object's centre is right except for pairs whose depth ranges
+overlap: a long building beside the road can have its centre nearer than a car parked in
+front of it. So the order starts from centre distance (far to near) and is corrected only
 where it has to be: pairs whose bounding spheres' depth ranges and image boxes both overlap
-are tested exactly, and only if one of them contradicts the centre order is a topological
-sort run.
+are decided exactly — by separating lines computed once for the town's static prisms, by
+casting one ray through both for pairs with an actor (or static footprints that overlap) —
+and only if one of them contradicts the centre order is a topological sort run.
 """
 
 from __future__ import annotations
@@ -26,94 +27,149 @@ import numpy as np
 _TAU = 2.0 * math.pi
 
 
-def _angle_range(foot: list[tuple[float, float]], cx: float, cy: float) -> tuple[float, float]:
-    """Directions [rad] from ``(cx, cy)`` spanned by a convex footprint, as an interval
-    around the direction to its vertex mean (so it never wraps)."""
-    mx = sum(p[0] for p in foot) / len(foot) - cx
-    my = sum(p[1] for p in foot) / len(foot) - cy
-    base = math.atan2(my, mx)
-    rel = [(math.atan2(y - cy, x - cx) - base + math.pi) % _TAU - math.pi for x, y in foot]
-    return base + min(rel), base + max(rel)
+def separating_lines(foot: np.ndarray) -> np.ndarray:
+    """Separating lines of every pair of convex footprints ``(N, K, 2)`` [m].
 
-
-def _entry(foot: list[tuple[float, float]], cx: float, cy: float, dx: float, dy: float) -> float:
-    """Distance [m] along the ray ``(cx, cy) + t·(dx, dy)`` to its first footprint edge."""
-    best = math.inf
-    n = len(foot)
+    Returns ``(N, N, 4)``: for pair ``(i, j)`` a unit normal ``n`` and ``(hi, lo)`` with
+    ``n·x ≤ hi`` on footprint ``i`` and ``n·x ≥ lo`` on footprint ``j`` (``hi < lo``), the
+    normal taken from the footprints' own edges; NaN where they overlap (no such line).
+    """
+    n, k = foot.shape[:2]
+    edges = np.roll(foot, -1, axis=1) - foot  # (N, K, 2)
+    length = np.linalg.norm(edges, axis=2, keepdims=True)
+    normals = np.where(length > 1e-9, edges[..., ::-1] * [1.0, -1.0] / np.maximum(length, 1e-9), 0)
+    valid = (length[..., 0] > 1e-9).reshape(n, k)
+    out = np.full((n, n, 4), np.nan)
     for i in range(n):
-        px, py = foot[i]
-        qx, qy = foot[(i + 1) % n]
-        ex, ey = qx - px, qy - py
-        den = dx * ey - dy * ex
-        if abs(den) < 1e-12:
-            continue  # parallel or a repeated (padding) vertex
-        wx, wy = px - cx, py - cy
-        t = (wx * ey - wy * ex) / den
-        u = (wx * dy - wy * dx) / den
-        if 0.0 <= u <= 1.0 and 0.0 < t < best:
-            best = t
-    return best
+        axes = np.concatenate([np.broadcast_to(normals[i], (n, k, 2)), normals], axis=1)
+        ok = np.concatenate([np.broadcast_to(valid[i], (n, k)), valid], axis=1)  # (N, 2K)
+        pi = np.einsum("jad,vd->jav", axes, foot[i])  # (N, 2K, K)
+        pj = np.einsum("jad,jvd->jav", axes, foot)
+        hi_i, lo_i = pi.max(axis=2), pi.min(axis=2)
+        hi_j, lo_j = pj.max(axis=2), pj.min(axis=2)
+        up = ok & (hi_i < lo_j - 1e-9)  # i below j along the axis
+        down = ok & (hi_j < lo_i - 1e-9)  # i above j: flip the axis
+        sep = up | down
+        found = sep.any(axis=1)
+        a = np.argmax(sep, axis=1)
+        jj = np.arange(n)
+        sgn = np.where(up[jj, a], 1.0, -1.0)
+        nrm = axes[jj, a] * sgn[:, None]
+        hi = np.where(sgn > 0, hi_i[jj, a], -lo_i[jj, a])
+        lo = np.where(sgn > 0, lo_j[jj, a], -hi_j[jj, a])
+        row = np.concatenate([nrm, hi[:, None], lo[:, None]], axis=1)
+        out[i, found] = row[found]
+    return out
 
 
-def in_front(
-    a: list[tuple[float, float]], b: list[tuple[float, float]], cx: float, cy: float
-) -> bool | None:
-    """Whether footprint ``a`` is in front of ``b`` seen from ``(cx, cy)``; None when no ray
-    meets both (then either order is right)."""
-    a0, a1 = _angle_range(a, cx, cy)
-    b0, b1 = _angle_range(b, cx, cy)
-    shift = round(((b0 + b1) - (a0 + a1)) / (2.0 * _TAU)) * _TAU
-    b0, b1 = b0 - shift, b1 - shift
-    lo, hi = max(a0, b0), min(a1, b1)
-    if hi <= lo:
-        return None
-    th = 0.5 * (lo + hi)
-    dx, dy = math.cos(th), math.sin(th)
-    ta, tb = _entry(a, cx, cy, dx, dy), _entry(b, cx, cy, dx, dy)
-    if math.isinf(ta) or math.isinf(tb) or ta == tb:
-        return None
-    return ta < tb
+def _angle_ranges(foot: np.ndarray, cx: float, cy: float) -> tuple[np.ndarray, np.ndarray]:
+    """Directions [rad] from ``(cx, cy)`` spanned by each convex footprint ``(2, K, m)``,
+    as intervals around the direction to its vertex mean (so they never wrap)."""
+    dx, dy = foot[0] - cx, foot[1] - cy  # (K, m)
+    base = np.arctan2(dy.mean(axis=0), dx.mean(axis=0))
+    rel = (np.arctan2(dy, dx) - base + math.pi) % _TAU - math.pi
+    return base + rel.min(axis=0), base + rel.max(axis=0)
 
 
-def depth_order(rec: np.ndarray, foot: np.ndarray, box: np.ndarray, c: np.ndarray) -> list[int]:
-    """Far-to-near painting order of ``m`` objects seen from camera centre ``c`` [m].
+def _entry(foot: np.ndarray, cx: float, cy: float, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Distance [m] along each ray ``(cx, cy) + t·(dx, dy)`` to the first edge of its
+    footprint (``foot``: ``(2, K, n)``, one ray per footprint); inf where it misses."""
+    px, py = foot[0], foot[1]  # (K, n)
+    ex, ey = np.roll(px, -1, axis=0) - px, np.roll(py, -1, axis=0) - py
+    den = dx * ey - dy * ex
+    wx, wy = px - cx, py - cy
+    ok = np.abs(den) > 1e-12  # not parallel, not a repeated (padding) vertex
+    den = np.where(ok, den, 1.0)
+    t = (wx * ey - wy * ex) / den
+    u = (wx * dy - wy * dx) / den
+    ok &= (u >= 0.0) & (u <= 1.0) & (t > 0.0)
+    return np.where(ok, t, np.inf).min(axis=0)
+
+
+def ray_in_front(
+    foot: np.ndarray, ii: np.ndarray, jj: np.ndarray, cx: float, cy: float
+) -> np.ndarray:
+    """For footprint pairs ``(ii[p], jj[p])`` of ``foot`` ``(2, K, m)`` seen from ``(cx,
+    cy)``: +1 where ``ii`` is in front, −1 where ``jj`` is, 0 where no ray meets both. Casts
+    the ray through the middle of the directions both span."""
+    lo, hi = _angle_ranges(foot, cx, cy)
+    a0, a1, b0, b1 = lo[ii], hi[ii], lo[jj], hi[jj]
+    shift = np.round(((b0 + b1) - (a0 + a1)) / (2.0 * _TAU)) * _TAU
+    lo_p, hi_p = np.maximum(a0, b0 - shift), np.minimum(a1, b1 - shift)
+    th = 0.5 * (lo_p + hi_p)
+    dx, dy = np.tile(np.cos(th), 2), np.tile(np.sin(th), 2)
+    both = _entry(foot[:, :, np.concatenate([ii, jj])], cx, cy, dx, dy)
+    ta, tb = both[: ii.size], both[ii.size :]
+    known = (hi_p > lo_p) & np.isfinite(ta) & np.isfinite(tb) & (ta != tb)
+    return np.where(known, np.where(ta < tb, 1, -1), 0)
+
+
+class DepthOrder:
+    """Far-to-near painting order of the objects one camera sees.
 
     Args:
-        rec: object records ``(≥5, m)``: bounding-sphere centre (x, y, z) [m], 1, radius [m].
-        foot: footprints ``(2, K, m)`` [m] (padded by repeating a vertex).
-        box: image boxes ``(4, m)``: u0, v0, u1, v1 [px].
-        c: camera centre ``(3,)`` [m].
+        static_foot: footprints ``(N, K, 2)`` [m] of the town's static prisms (padded by
+            repeating a vertex), whose separating lines are computed here once.
     """
-    m = rec.shape[1]
-    d = np.sqrt(np.add.reduce((rec[:3] - c[:3, None]) ** 2, axis=0))
-    order = (-d).argsort(kind="stable")
-    if m < 2:
-        return order.tolist()
-    r = rec[4]
-    lo, hi = d - r, d + r
-    maybe = (lo[:, None] < hi[None]) & (lo[None] < hi[:, None])
-    maybe &= (box[0][:, None] <= box[2][None]) & (box[0][None] <= box[2][:, None])
-    maybe &= (box[1][:, None] <= box[3][None]) & (box[1][None] <= box[3][:, None])
-    ii, jj = np.triu(maybe, 1).nonzero()
-    if ii.size == 0:
-        return order.tolist()
-    rank = np.empty(m, np.int64)
-    rank[order] = np.arange(m)
-    cx, cy = float(c[0]), float(c[1])
-    fp = foot.transpose(2, 1, 0).tolist()  # (m, K, 2)
-    behind: list[tuple[int, int]] = []  # (painted first, painted later)
-    for i, j in zip(ii.tolist(), jj.tolist(), strict=True):
-        f = in_front(fp[i], fp[j], cx, cy)
-        if f is not None:
-            behind.append((j, i) if f else (i, j))
-    if all(rank[b] < rank[f] for b, f in behind):
-        return order.tolist()
-    return _topological(rank.tolist(), behind)
+
+    def __init__(self, static_foot: np.ndarray) -> None:
+        foot = np.asarray(static_foot, dtype=np.float64)
+        # (an empty town keeps one junk row: actors' index −1 reads it, masked)
+        self.sep = separating_lines(foot) if len(foot) else np.full((1, 1, 4), np.nan)
+
+    def __call__(
+        self, rec: np.ndarray, foot: np.ndarray, box: np.ndarray, c: np.ndarray, sid: np.ndarray
+    ) -> list[int]:
+        """Painting order (indices into the ``m`` objects).
+
+        Args:
+            rec: object records ``(≥5, m)``: bounding-sphere centre (x, y, z) [m], 1,
+                radius [m].
+            foot: footprints ``(2, K, m)`` [m].
+            box: image boxes ``(4, m)``: u0, v0, u1, v1 [px].
+            c: camera centre ``(3,)`` [m].
+            sid: index of each object among the static prisms, −1 for actors.
+        """
+        m = rec.shape[1]
+        d = np.sqrt(np.add.reduce((rec[:3] - c[:3, None]) ** 2, axis=0))
+        order = (-d).argsort(kind="stable")
+        if m < 2:
+            return order.tolist()
+        # intervals (depth range [m], u and v extents [px]) that overlap for both of a pair
+        iv = np.empty((2, 3, m))
+        iv[0, 0], iv[1, 0] = d - rec[4], d + rec[4]
+        iv[0, 1:], iv[1, 1:] = box[:2], box[2:]
+        lo, hi = iv
+        maybe = np.logical_and.reduce(
+            (lo[:, :, None] <= hi[:, None]) & (lo[:, None] <= hi[:, :, None])
+        )
+        ii, jj = maybe.nonzero()
+        upper = ii < jj
+        ii, jj = ii[upper], jj[upper]
+        if ii.size == 0:
+            return order.tolist()
+        f = np.zeros(ii.size, np.int64)
+        si, sj = sid[ii], sid[jj]
+        line = self.sep[si, sj]  # rows of actor pairs are junk, masked below
+        static = (si >= 0) & (sj >= 0) & ~np.isnan(line[:, 0])
+        s = line[:, 0] * c[0] + line[:, 1] * c[1]
+        f[static & (s <= line[:, 2])] = 1  # camera on ii's side
+        f[static & (s >= line[:, 3])] = -1
+        rest = (~static).nonzero()[0]
+        if rest.size:
+            f[rest] = ray_in_front(foot, ii[rest], jj[rest], float(c[0]), float(c[1]))
+        rank = np.empty(m, np.int64)
+        rank[order] = np.arange(m)
+        front = np.where(f > 0, ii, jj)[f != 0]
+        back = np.where(f > 0, jj, ii)[f != 0]
+        if np.all(rank[back] < rank[front]):
+            return order.tolist()
+        return _topological(rank.tolist(), list(zip(back.tolist(), front.tolist(), strict=True)))
 
 
 def _topological(rank: list[int], behind: list[tuple[int, int]]) -> list[int]:
-    """Kahn's algorithm on the ``behind`` edges, ties (and any cycle, from overlapping
-    footprints) broken by ``rank``, the centre-distance order."""
+    """Kahn's algorithm on the ``behind`` edges (painted first, painted later), ties — and
+    any cycle, from overlapping footprints — broken by ``rank``, the centre-distance order."""
     n = len(rank)
     succ: list[list[int]] = [[] for _ in range(n)]
     indeg = [0] * n

@@ -18,7 +18,7 @@ import numpy as np
 
 from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec
-from aegis.envs.depth_order import depth_order
+from aegis.envs.depth_order import DepthOrder
 from aegis.envs.world import Actors, EgoState, StaticScene
 
 _MAX_K = 8  # most footprint vertices of a prism
@@ -93,6 +93,9 @@ class Rasteriser:
         # vertices per footprint after padding: boxes have 4, the town's prisms up to 8
         self._k = max([4] + [len(pr.footprint) for pr in scene.prisms])
         self._edges = _edge_index(self._k)
+        # half-pixel shifts (fixed point) of the four paintings in :meth:`_paint`
+        self._shifts = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], np.int32)[:, None]
+        self._shifts <<= _SHIFT - 1
         # box corners → the k vertices of the bottom ring, then of the top ring
         self._ring = np.tile([0, 1, 2, 3] + [3] * (self._k - 4), 2)
         self._build_ground()
@@ -108,6 +111,7 @@ class Rasteriser:
             for n in self._sky_rows
         ]
         self._near_key: bytes | None = None
+        self._buf_sid = np.zeros(0, np.int64)
         self._buf_verts = np.zeros((4, 2 * self._k, 0))
         self._ns = 0
         self._near_at = (math.inf, math.inf)
@@ -179,6 +183,7 @@ class Rasteriser:
         self._s_foot = self._s_foot.reshape(-1, self._k, 2)
         self._s_z = np.array([[p.z0, p.z1] for p in prisms], dtype=np.float64).reshape(-1, 2)
         self._s_cls = np.array([p.cls for p in prisms], dtype=np.int64)
+        self._order = DepthOrder(self._s_foot)
         # (coordinate, vertex, object) layout: numpy reduces over small leading axes far
         # faster than over a middle one, and one 3×3 product transforms every vertex
         v = self._extrude(self._s_foot, self._s_z).transpose(2, 1, 0)  # (3, 2K, N)
@@ -241,6 +246,9 @@ class Rasteriser:
                 self._buf_verts[..., :ns] = self._s_verts[..., near]
                 self._buf_rec = np.ones((7, cap))
                 self._buf_rec[:, :ns] = self._s_rec[:, near]
+                # index among the static prisms, −1 for the actors after them
+                self._buf_sid = np.full(cap, -1, np.int64)
+                self._buf_sid[:ns] = near
                 self._ns = ns
         ns = self._ns
         n = ns + na
@@ -352,28 +360,52 @@ class Rasteriser:
             uv_i = self._clip_near(h[:, :, i])
             if uv_i.shape[0] >= 3:
                 polys[i] = self._clip_poly(uv_i, k)
-        order = depth_order(rec, verts[:2, : self._k, idx], box, c)
+        order = self._order(rec, verts[:2, : self._k, idx], box, c, self._buf_sid[idx])
         self._paint(polys, order, rec, dst, dst_i)
 
-    @staticmethod
     def _paint(
+        self,
         polys: list[np.ndarray | None],
         order: list[int],
         rec: np.ndarray,
         dst: np.ndarray,
         dst_i: np.ndarray | None,
     ) -> None:
-        """Fill the polygons in ``order`` (far to near), one convex fill per polygon. (One
-        fillPoly call for several polygons would be fewer calls, but OpenCV fills the
-        polygons of one call even-odd: where two same-class objects overlapped, the overlap
-        stayed unpainted.)"""
-        cls_l, inst_l = rec[_CLS].tolist(), rec[_INST].tolist()
-        for j in order:
+        """Paint the polygons in ``order`` (far to near) as each pixel's centre sees them.
+
+        OpenCV's fill covers the pixels from ``round(x0)`` to ``round(x1)`` of a row, where
+        sampling at pixel centres covers ``ceil(x0)`` to ``floor(x1)``: outlines come out half
+        a pixel fatter on average. The same polygon moved half a pixel right covers
+        ``ceil(x0)…ceil(x1)``, moved half a pixel left ``floor(x0)…floor(x1)``; their
+        intersection is the centre-sampled row (and the same holds for the rows of a column
+        with shifts up and down). So the objects are painted four times, shifted ±½ px in u
+        and in v, as paint ranks (1 + position in ``order``), and each pixel takes the lowest
+        rank of the four: where the paintings agree that is the nearest object covering the
+        pixel centre, and where one of them shows a fattened outline another shows what lies
+        behind it. (Exact for axis-parallel outlines; within half a pixel for slanted ones.)
+        (One convex fill per polygon: OpenCV fills the polygons of
+        one call even-odd, which leaves holes where two objects overlap.)
+        """
+        shifts = self._shifts
+        ranks = np.zeros((4, *dst.shape), np.uint8 if len(order) < 255 else np.uint16)
+        r0, r1, r2, r3 = ranks
+        fill, line = cv2.fillConvexPoly, cv2.LINE_8
+        for rank, j in enumerate(order, start=1):
             pts = polys[j]
             if pts is not None:
-                cv2.fillConvexPoly(dst, pts, cls_l[j], cv2.LINE_8, _SHIFT)
-                if dst_i is not None:
-                    cv2.fillConvexPoly(dst_i, pts, inst_l[j], cv2.LINE_8, _SHIFT)
+                q0, q1, q2, q3 = pts.reshape(1, -1, 2) + shifts
+                fill(r0, q0, rank, line, _SHIFT)
+                fill(r1, q1, rank, line, _SHIFT)
+                fill(r2, q2, rank, line, _SHIFT)
+                fill(r3, q3, rank, line, _SHIFT)
+        lut = np.zeros((2, len(order) + 1))
+        lut[:, 1:] = rec[_CLS:][:2, order]
+        seen = np.minimum.reduce(ranks)
+        hit = seen > 0
+        top = seen[hit]
+        dst[hit] = lut[0, top]
+        if dst_i is not None:
+            dst_i[hit] = lut[1, top]
 
     def _clip_poly(self, uv: np.ndarray, k: int) -> np.ndarray | None:
         """Convex hull of image points clipped to a guard band around camera ``k``'s image
