@@ -118,24 +118,18 @@ def test_actor_caches_match_their_formulas_through_concat():
         a.prime(radius=np.zeros(1))
 
 
-def test_path_projection_in_floats_matches_the_array_version():
+def test_path_projection_matches_brute_force_and_the_windowed_search():
     rng = np.random.default_rng(1)
     angle = np.cumsum(rng.uniform(-0.6, 0.6, 12))
     pts = np.cumsum(np.stack([np.cos(angle), np.sin(angle)], axis=1) * 5.0, axis=0)
     p = Path(pts)
     xy = pts[rng.integers(0, 12, 200)] + rng.normal(0.0, 4.0, (200, 2))
-    s_f, d_f = p._project_floats(xy)
-    s_a, d_a = p._project_arrays(xy)
-    np.testing.assert_allclose(s_f, s_a, atol=1e-9)
-    np.testing.assert_allclose(d_f, d_a, atol=1e-9)
-    # project() picks either by the amount of work; both give the same answer
-    s1, d1 = p.project(xy[:1])
-    np.testing.assert_allclose([s1[0], d1[0]], [s_a[0], d_a[0]], atol=1e-9)
-
-
-def test_point_at_one_float_equals_the_array_version_bit_for_bit():
-    rng = np.random.default_rng(2)
-    for _ in range(20):
-        p = Path(np.cumsum(rng.normal(0.0, 5.0, (int(rng.integers(2, 30)), 2)), axis=0))
-        for s in [*rng.uniform(-5.0, p.length + 5.0, 50).tolist(), *p.cumlen.tolist(), 0, 1]:
-            np.testing.assert_array_equal(p.point_at(s), p.point_at(np.array(s)))
+    s, d = p.project(xy)
+    # brute force: the nearest of 20,000 points sampled along the path
+    ss = np.linspace(0.0, p.length, 20_001)
+    dense = p.point_at(ss)
+    dist = np.linalg.norm(xy[:, None] - dense[None], axis=2)
+    np.testing.assert_allclose(np.abs(d), dist.min(axis=1), atol=1e-3)
+    np.testing.assert_allclose(s, ss[dist.argmin(axis=1)], atol=0.02)
+    for k in range(0, 200, 7):  # a window around the right answer finds it again
+        assert p.project_near(xy[k], float(s[k])) == pytest.approx(s[k], abs=1e-9)

@@ -7,14 +7,9 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-
-#: points × segments up to which :meth:`Path.project` runs in Python floats (below this a
-#: dozen array operations cost more than the arithmetic they vectorise)
-_SCALAR_WORK = 24
 
 #: box corners, counter-clockwise from front-right: signs along the heading (front +) and
 #: across it (left +)
@@ -95,81 +90,49 @@ class Path:
             raise ValueError(f"Path needs (P>=2, 2) points, got shape {pts.shape!r}")
         keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6])
         pts = pts[keep]
+        ab = np.diff(pts, axis=0)
+        seg = np.linalg.norm(ab, axis=1)
         object.__setattr__(self, "points", pts)
-        a, ab = pts[:-1], np.diff(pts, axis=0)
-        seg_len2 = np.maximum((ab**2).sum(axis=1), 1e-12)
-        object.__setattr__(self, "_a", a)
-        object.__setattr__(self, "_ab", ab)
-        object.__setattr__(self, "_len2", seg_len2)
-        object.__setattr__(self, "_seg", np.sqrt(seg_len2))
-        object.__setattr__(self, "cumlen", np.concatenate([[0.0], np.cumsum(np.sqrt(seg_len2))]))
-        object.__setattr__(self, "_cum_list", self.cumlen.tolist())
-        object.__setattr__(self, "_pts_list", pts.tolist())
-        object.__setattr__(self, "_headings", np.arctan2(ab[:, 1], ab[:, 0]).tolist())
-        for name in ("_a", "_ab", "_len2", "_seg"):  # lists for the scalar search
-            object.__setattr__(self, f"{name}_list", getattr(self, name).tolist())
+        object.__setattr__(self, "_ab", ab)  # segment vectors [m]
+        object.__setattr__(self, "_len2", np.maximum(seg**2, 1e-12))
+        object.__setattr__(self, "_seg", seg)
+        object.__setattr__(self, "cumlen", np.concatenate([[0.0], np.cumsum(seg)]))
+        object.__setattr__(self, "_headings", np.arctan2(ab[:, 1], ab[:, 0]))
         object.__setattr__(self, "_corridors", {})
-        # complex form for the vectorised projection: segment starts, directions, and
-        # conj(direction) / |direction|² (so the projection parameter is one product)
-        object.__setattr__(self, "_ca", a[:, 0] + 1j * a[:, 1])
-        object.__setattr__(self, "_cab", ab[:, 0] + 1j * ab[:, 1])
-        object.__setattr__(self, "_cabn", (ab[:, 0] - 1j * ab[:, 1]) / seg_len2)
 
     @property
     def length(self) -> float:
         return float(self.cumlen[-1])
 
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points."""
-        xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
-        if xy.shape[0] * len(self._a_list) <= _SCALAR_WORK:
-            return self._project_floats(xy)
-        return self._project_arrays(xy)
+        """Arc length ``s`` [m] and signed lateral offset ``d`` [m, left positive] of points
+        ``(..., 2)``, to the nearest point of the path (the first of equally near ones)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return self._project(xy, 0, len(self._seg))
 
-    def _project_floats(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`project` in Python floats (faster for a point or two on a short path)."""
-        cl, seg, every = self._cum_list, self._seg_list, range(len(self._a_list))
-        s_out, d_out = [], []
-        for px, py in xy.tolist():
-            d2, j, t, cross = self._nearest_segment(px, py, every)
-            s_out.append(cl[j] + t * seg[j])
-            d_out.append(math.copysign(math.sqrt(d2), cross))
-        return np.array(s_out), np.array(d_out)
+    def _project(self, xy: np.ndarray, j0: int, j1: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` onto the segments ``j0 … j1 − 1``."""
+        a, ab = self.points[j0:j1], self._ab[j0:j1]
+        w = xy[:, None, :] - a[None]  # (P, S, 2) offsets from the segment starts
+        t = np.clip((w * ab).sum(axis=2) / self._len2[j0:j1], 0.0, 1.0)
+        e = w - t[..., None] * ab  # offsets from each segment's nearest point
+        dist2 = (e * e).sum(axis=2)
+        k = dist2.argmin(axis=1)
+        r = np.arange(len(xy))
+        s = self.cumlen[j0 + k] + t[r, k] * self._seg[j0 + k]
+        # left of the direction when direction × offset > 0
+        cross = ab[k, 0] * w[r, k, 1] - ab[k, 1] * w[r, k, 0]
+        return s, np.copysign(np.sqrt(dist2[r, k]), cross)
 
-    def _nearest_segment(
-        self, px: float, py: float, segments: Iterable[int]
-    ) -> tuple[float, int, float, float]:
-        """Of ``segments`` (indices, tried in order; the first of equals wins), the one
-        nearest to the point ``(px, py)`` [m]: squared distance [m²], index, parameter of
-        the nearest point in [0, 1] and the cross product direction × offset (> 0: the point
-        is left of it); ``(inf, -1, 0, 0)`` for no segments."""
-        a, ab, len2 = self._a_list, self._ab_list, self._len2_list
-        best, bj, bt, cross = math.inf, -1, 0.0, 0.0
-        for j in segments:
-            ax, ay = a[j]
-            bx, by = ab[j]
-            wx, wy = px - ax, py - ay
-            t = min(max((wx * bx + wy * by) / len2[j], 0.0), 1.0)
-            ex, ey = wx - t * bx, wy - t * by
-            d2 = ex * ex + ey * ey
-            if d2 < best:
-                best, bj, bt, cross = d2, j, t, bx * wy - by * wx
-        return best, bj, bt, cross
-
-    def _project_arrays(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`project` as array operations on ``(P, 2)`` float64 points."""
-        w = xy.view(np.complex128) - self._ca  # (P, S) offsets from the segment starts
-        t = (w * self._cabn).real
-        np.maximum(t, 0.0, out=t)
-        np.minimum(t, 1.0, out=t)
-        e = w - t * self._cab  # offsets from the nearest point of each segment
-        dist = np.abs(e)
-        k = dist.argmin(axis=1)
-        r = np.arange(xy.shape[0])
-        s = self.cumlen[k] + t[r, k] * self._seg[k]
-        # left of the direction when Im(conj(direction) · offset) > 0
-        cross = (self._cab[k].conj() * w[r, k]).imag
-        return s, np.copysign(dist[r, k], cross)
+    def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
+        """Arc length [m] of one point, projected onto the segments within ``window`` [m]
+        of ``s_hint`` (a moving point's previous arc length: the path may pass near itself
+        elsewhere)."""
+        cl = self.cumlen
+        j0 = max(int(np.searchsorted(cl, s_hint - window, side="right")) - 1, 0)
+        j1 = min(int(np.searchsorted(cl, s_hint + window, side="left")) + 1, len(self._seg))
+        s, _ = self._project(np.asarray(xy, dtype=np.float64).reshape(1, 2), j0, max(j1, j0 + 1))
+        return float(s[0])
 
     def maybe_within(self, xy: np.ndarray, radius: float) -> np.ndarray:
         """Conservative broad phase for :meth:`project`: ``(P,)`` bool, False only where a
@@ -182,8 +145,7 @@ class Path:
         inside, lo, inv_res, top, strides = grid
         ij = ((np.asarray(xy, dtype=np.float64) - lo) * inv_res).astype(np.intp)
         # points off the raster go to its border cells, which the margin leaves empty
-        np.maximum(ij, 0, out=ij)
-        np.minimum(ij, top, out=ij)
+        ij = np.clip(ij, 0, top)
         return inside[ij.reshape(-1, 2) @ strides]
 
     def _corridor(self, radius: float, res: float = 0.25) -> tuple[np.ndarray, ...]:
@@ -200,47 +162,17 @@ class Path:
         # flat cell index of (column, row) = column + row · width
         return img.ravel() > 0, lo, 1.0 / res, np.array([w - 1, h - 1]), np.array([1, w])
 
-    def project_near(self, xy: np.ndarray, s_hint: float, *, window: float = 15.0) -> float:
-        """Arc length [m] of one point, searching segments within ``window`` of ``s_hint``
-        (pure Python on lists: for one point this beats the vectorised search)."""
-        cl, seg = self._cum_list, self._seg_list
-        n = len(seg)
-        k = max(bisect.bisect_left(cl, s_hint) - 1, 0)
-        # the segments within the window, walking backwards and then forwards from the hint
-        near: list[int] = []
-        for j, step in ((k - 1, -1), (k, 1)):
-            while 0 <= j < n and abs(cl[j] - s_hint) <= window + seg[j]:
-                near.append(j)
-                j += step
-        _, j, t, _ = self._nearest_segment(float(xy[0]), float(xy[1]), near)
-        return s_hint if j < 0 else cl[j] + t * seg[j]
-
     def point_at(self, s: float | np.ndarray) -> np.ndarray:
-        """Point(s) at arc length ``s`` [m] (clamped to the path)."""
-        cl = self.cumlen
-        if isinstance(s, float | int):
-            return self._point_at_float(min(max(float(s), 0.0), float(cl[-1])))
-        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, cl[-1])
-        x = np.interp(s, cl, self.points[:, 0])
-        y = np.interp(s, cl, self.points[:, 1])
+        """Point(s) ``(..., 2)`` [m] at arc length ``s`` [m] (clamped to the path)."""
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.cumlen[-1])
+        x = np.interp(s, self.cumlen, self.points[:, 0])
+        y = np.interp(s, self.cumlen, self.points[:, 1])
         return np.stack([x, y], axis=-1)
-
-    def _point_at_float(self, s: float) -> np.ndarray:
-        """:meth:`point_at` of one arc length in ``[0, length]``, in Python floats with
-        ``np.interp``'s arithmetic (the same result, bit for bit, without its array
-        overhead: scripted pedestrians call this every step)."""
-        cl, pts = self._cum_list, self._pts_list
-        j = bisect.bisect_right(cl, s) - 1
-        if j >= len(cl) - 1 or cl[j] == s:
-            return np.array(pts[j])
-        (x0, y0), (x1, y1) = pts[j], pts[j + 1]
-        dx = cl[j + 1] - cl[j]
-        return np.array(((x1 - x0) / dx * (s - cl[j]) + x0, (y1 - y0) / dx * (s - cl[j]) + y0))
 
     def heading_at(self, s: float) -> float:
         """Tangent heading [rad] at arc length ``s`` [m]."""
-        k = bisect.bisect_right(self._cum_list, float(s)) - 1
-        return self._headings[min(max(k, 0), len(self._headings) - 1)]
+        k = bisect.bisect_right(self.cumlen, float(s)) - 1
+        return float(self._headings[min(max(k, 0), len(self._headings) - 1)])
 
 
 def polyline_intersection(p: np.ndarray, q: np.ndarray) -> np.ndarray | None:

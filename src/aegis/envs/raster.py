@@ -4,9 +4,10 @@ Ground classes (road, sidewalk, lines, terrain, water) are painted once into a b
 raster; each camera image's ground is then one exact perspective warp of that raster (the
 ground plane maps to the image by a homography). Vertical objects — buildings, fences,
 vegetation, vehicles, pedestrians — are convex prisms clipped at the near plane, projected,
-and filled far → near (painter's order), so occlusion emerges from the geometry. No
-per-pixel Python: numpy for the projection, ``cv2.warpPerspective`` / ``cv2.fillConvexPoly``
-for the pixels.
+and filled far → near in an order that is right per pixel (:mod:`aegis.envs.depth_order`),
+sampled at pixel centres (:meth:`Rasteriser._paint`), so occlusion emerges from the
+geometry. A test checks every pixel against a per-pixel ray caster. No per-pixel Python:
+numpy for the projection, ``cv2.warpPerspective`` / ``cv2.fillConvexPoly`` for the pixels.
 """
 
 from __future__ import annotations
@@ -30,15 +31,7 @@ _NEAR = 0.05  # near plane [m]
 _FAR = 8
 #: rows of the object records: bounding-sphere centre (x, y, z) [m], 1 (homogeneous),
 #: radius [m], class id, instance id
-_X, _Y, _Z, _ONE, _R, _CLS, _INST = range(7)
-# reductions as ufunc methods: ``ndarray.max()`` and friends go through a Python wrapper,
-# which costs about as much as the reduction of these small arrays itself
-_max, _min, _sum, _all = (
-    np.maximum.reduce,
-    np.minimum.reduce,
-    np.add.reduce,
-    np.logical_and.reduce,
-)
+_Z, _R, _CLS, _INST = 2, 4, 5, 6
 
 
 def _pad_footprint(fp: np.ndarray, k: int) -> np.ndarray:
@@ -117,27 +110,6 @@ class Rasteriser:
         self._near_at = (math.inf, math.inf)
         self._near_margin = 0.0
         self._s_reach = self.max_range + self._s_rad
-        # rows 0–3: u ≥ −1, u ≤ W + 1, v ≥ −1, v ≤ H + 1 (pixels) and row 4: z ≥ near as
-        # ≥ 0 tests on (u·z, v·z, z) (the near plane's offset is added per frame); rows 5–7:
-        # (u·z, v·z, z) itself — one product gives all
-        self._side = [
-            np.array(
-                [
-                    [1.0, 0.0, 1.0],
-                    [-1.0, 0.0, w + 1.0],
-                    [0.0, 1.0, 1.0],
-                    [0.0, -1.0, h + 1.0],
-                    [0.0, 0.0, 1.0],
-                    [1.0, 0.0, 0.0],
-                    [0.0, 1.0, 0.0],
-                    [0.0, 0.0, 1.0],
-                ]
-            )
-            for w, h in ((cam.width, cam.height) for cam in self.cameras)
-        ]
-        # size test per object: depth of the sphere centre − 2·focal·radius ≤ 0 (the
-        # sphere spans at least half a pixel), as one row on the records' first five rows
-        self._size_row = [np.array([0.0, 0.0, 0.0, 0.0, -2.0 * c.focal]) for c in self.cameras]
         self._guard = [float(2 * max(c.width, c.height)) for c in self.cameras]
         self._far = [float(_FAR * max(c.width, c.height)) for c in self.cameras]
         self._band = [
@@ -233,10 +205,10 @@ class Rasteriser:
         ):
             # which prisms are in range can only change once the ego has moved farther than
             # the smallest |distance − reach| of the last check: until then it is reused
-            d = np.sqrt(_sum((self._s_ctr - ego.xy) ** 2, axis=1)) - self._s_reach
+            d = np.linalg.norm(self._s_ctr - ego.xy, axis=1) - self._s_reach
             near = (d < 0.0).nonzero()[0]
             self._near_at = (ex, ey)
-            self._near_margin = float(_min(np.abs(d), initial=np.inf))
+            self._near_margin = float(np.abs(d).min(initial=np.inf))
             key = near.tobytes()
             if key != self._near_key or na > self._buf_verts.shape[2] - near.size:
                 self._near_key, ns = key, near.size
@@ -320,25 +292,24 @@ class Rasteriser:
         n = verts.shape[2]
         if n == 0:
             return
+        cam = self.cameras[k]
+        # homogeneous image coordinates (u·z, v·z, z) of every vertex, z the depth [m]
+        h = (P @ verts.reshape(4, -1)).reshape(3, 2 * self._k, n)
+        uz, vz, z = h
         # exact frustum cull on the vertices: an object is out when all its vertices lie
-        # behind the near plane or outside one side plane (homogeneous image coordinates
-        # (u·z, v·z, z) = K [R | t] X make the side planes linear); objects whose bounding
-        # sphere spans under half a pixel (2·f·r < depth of its centre) are skipped
-        m = self._side[k] @ P
-        m[4, 3] -= _NEAR
-        hs = (m @ verts.reshape(4, -1)).reshape(8, 2 * self._k, n)
-        keep = _min(_max(hs[:5], axis=1), axis=0) >= 0.0
-        hv = hs[5:]
-        zmin = _min(hv[2], axis=0)
-        size = self._size_row[k]
-        size[:4] = P[2]  # depth row of the projection
-        keep &= size @ rec[:5] <= 0.0
+        # behind the near plane or beyond one side of the image (a pixel of margin; the
+        # side tests are linear in (u·z, v·z, z))
+        keep = (z >= _NEAR).any(axis=0)
+        keep &= (uz >= -z).any(axis=0) & (uz <= (cam.width + 1) * z).any(axis=0)
+        keep &= (vz >= -z).any(axis=0) & (vz <= (cam.height + 1) * z).any(axis=0)
+        # objects whose bounding sphere spans under half a pixel are skipped
+        keep &= P[2] @ rec[:4] <= 2.0 * cam.focal * rec[_R]
         idx = keep.nonzero()[0]
         if idx.size == 0:
             return
         rec = rec[:, idx]
-        h = hv[..., idx]
-        whole = zmin[idx] > _NEAR
+        h = h[..., idx]
+        whole = h[2].min(axis=0) > _NEAR
         polys: list[np.ndarray | None] = [None] * idx.size
         # image boxes (u0, v0, u1, v1) [px] for the depth order; objects cut by the near
         # plane may reach anywhere
@@ -348,11 +319,11 @@ class Rasteriser:
         if iw.size:
             q = h[..., iw]
             uvf = q[:2] / q[2]  # (2, 2K, m)
-            box[:2, iw], box[2:, iw] = _min(uvf, axis=1), _max(uvf, axis=1)
+            box[:2, iw], box[2:, iw] = uvf.min(axis=1), uvf.max(axis=1)
             # fixed point, (m, 2K, 2) for OpenCV
             uv = np.ascontiguousarray((uvf * float(1 << _SHIFT)).transpose(2, 1, 0), dtype=np.int32)
             # polygons reaching far outside the image are slow to fill: clip them exactly
-            far = _max(np.abs(uvf).reshape(-1, iw.size), axis=0) > self._far[k]
+            far = np.abs(uvf).reshape(-1, iw.size).max(axis=0) > self._far[k]
             for j, i in enumerate(iw.tolist()):
                 polys[i] = self._clip_poly(uvf[:, :, j].T, k) if far[j] else cv2.convexHull(uv[j])
         # near-plane-straddling objects: clip, then project
