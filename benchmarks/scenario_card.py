@@ -3,8 +3,10 @@
     python benchmarks/scenario_card.py [--scenarios dos1 left_turn] [--episodes 10] [--jobs 2]
         [--json card.json]
 
-For every scenario × town it drives: constant actions 0.3 / 0.6 / 1.0, full brake (−1) and
-the scripted driver with privileged state (``expert``). DOS rows run the 20
+For every scenario × town it drives: constant actions 0.3 / 0.6 / 1.0, full brake (−1), the
+scripted driver with privileged state (``expert``) and the pixel-only reference driver
+(``pixels``, :mod:`aegis.envs.pixel_driver`: it reads nothing but the policy's semantic
+camera frames and its own past commands). DOS rows run the 20
 evaluation cases (cases 5–24), the other scenarios ``--episodes`` seeds. Each row prints
 success / collision rates and the mean return; DOS rows also print how long before the hidden
 actor reaches the conflict point it first becomes visible (time from its first visible pixel
@@ -22,7 +24,7 @@ import multiprocessing as mp
 import statistics
 import sys
 
-POLICIES = ("1.0", "0.6", "0.3", "-1", "expert")
+POLICIES = ("1.0", "0.6", "0.3", "-1", "expert", "pixels")
 SCENARIO_ORDER = ("car_following", "left_turn", "dos1", "dos2", "dos3", "dos4")
 
 
@@ -31,6 +33,7 @@ def _run(job: tuple[str, str, int, tuple[str, ...]]) -> dict:
     import numpy as np
 
     from aegis.envs.core import DrivingCore
+    from aegis.envs.pixel_driver import PixelDriver
     from aegis.envs.scenarios import make_scenario
     from aegis.envs.scenarios.dos_common import EVAL_CASES
 
@@ -43,13 +46,21 @@ def _run(job: tuple[str, str, int, tuple[str, ...]]) -> dict:
     try:
         for pol in policies:
             out = {"goal": [], "collision": [], "return": [], "warning": []}
+            driver = PixelDriver(name, core.cameras) if pol == "pixels" else None
             for case, seed in runs:
                 if dos:
                     scenario.case = case
                 obs, _ = core.reset(seed)
+                if driver is not None:
+                    driver.reset()
                 total, seen_at = 0.0, None
                 while True:
-                    a = core.expert_action() if pol == "expert" else float(pol)
+                    if pol == "expert":
+                        a = core.expert_action()
+                    elif driver is not None:
+                        a = driver.act(obs["pixels"])
+                    else:
+                        a = float(pol)
                     obs, r, term, trunc, info = core.step(a)
                     total += r
                     actors = core.world.actors
@@ -88,7 +99,7 @@ def format_card(results: list[dict]) -> str:
     ]
     for res in results:
         for pol, row in res["rows"].items():
-            label = {"expert": "scripted", "-1": "full brake"}.get(
+            label = {"expert": "scripted", "pixels": "pixel-only", "-1": "full brake"}.get(
                 pol, f"constant {pol}"
             )
             warn = ""

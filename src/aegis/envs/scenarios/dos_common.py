@@ -389,11 +389,13 @@ def crossing_path(net, node: str) -> Path:
 
 
 def walk_path(start: np.ndarray, cross: Path, *, from_east: bool) -> Path:
-    """Sidewalk point → near end of the crossing → far end."""
+    """Sidewalk point → near end of the crossing → far end → 2 m on into the far sidewalk
+    (off the carriageway: a pedestrian who has crossed does not stand at the kerb)."""
     a, b = cross.points[0], cross.points[-1]
     if (a[0] > b[0]) != from_east:
         a, b = b, a
-    return Path(np.stack([start, a, b]))
+    beyond = b + 2.0 * (b - a) / np.linalg.norm(b - a)
+    return Path(np.stack([start, a, b, beyond]))
 
 
 __all__ = [
