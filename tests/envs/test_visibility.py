@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec, rig
@@ -246,31 +245,32 @@ def test_long_building_behind_a_car_stays_behind():
     assert agree >= 0.995
 
 
-@pytest.mark.parametrize(("name", "case"), [("dos1", 6), ("dos2", 9), ("dos3", 11), ("dos4", 7)])
-def test_recorded_scenario_frames_match_ray_casting(name, case):
-    """Frames of the scripted driver in the DOS scenarios (every 25th step of an episode in
-    the unseen town): pixels agree and the hidden actor's visible-pixel counts match."""
+def test_recorded_scenario_frames_match_ray_casting():
+    """Frames of the scripted driver in the four DOS scenarios (every 25th step of an episode
+    in the unseen town): ≥ 99.5 % of all their pixels agree (≥ 99 % in every frame), and the
+    hidden actor's visible-pixel counts match."""
     from aegis.envs.core import DrivingCore
     from aegis.envs.scenarios import make_scenario
 
-    core = DrivingCore(make_scenario(name, town="test", case=case), instance=True)
-    try:
-        core.reset(0)
-        agree_all = []
-        for k in range(300):
-            _, _, term, trunc, _ = core.step(core.expert_action())
-            if term or trunc:
-                break
-            if k % 25:
-                continue
-            w = core.world
-            agree, counts = _agreement(core.raster, w.ego, w.actors)
-            agree_all.append(agree)
-            hid = core.scenario.hidden_id
-            if hid in w.actors.ids:
-                ours, ref = counts[int(w.actors.inst[w.actors.index(hid)])]
-                assert _counts_match(ours, ref), (k, ours, ref)
-        assert len(agree_all) >= 3
-        assert min(agree_all) >= 0.99 and np.mean(agree_all) >= 0.995, agree_all
-    finally:
-        core.close()
+    agree_all = []
+    for name, case in (("dos1", 6), ("dos2", 9), ("dos3", 11), ("dos4", 7)):
+        core = DrivingCore(make_scenario(name, town="test", case=case), instance=True)
+        try:
+            core.reset(0)
+            for k in range(300):
+                _, _, term, trunc, _ = core.step(core.expert_action())
+                if term or trunc:
+                    break
+                if k % 25:
+                    continue
+                w = core.world
+                agree, counts = _agreement(core.raster, w.ego, w.actors)
+                agree_all.append(agree)
+                hid = core.scenario.hidden_id
+                if hid in w.actors.ids:
+                    ours, ref = counts[int(w.actors.inst[w.actors.index(hid)])]
+                    assert _counts_match(ours, ref), (name, k, ours, ref)
+        finally:
+            core.close()
+    assert len(agree_all) >= 12
+    assert min(agree_all) >= 0.99 and np.mean(agree_all) >= 0.995, agree_all

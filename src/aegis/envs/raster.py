@@ -86,9 +86,8 @@ class Rasteriser:
         # vertices per footprint after padding: boxes have 4, the town's prisms up to 8
         self._k = max([4] + [len(pr.footprint) for pr in scene.prisms])
         self._edges = _edge_index(self._k)
-        # half-pixel shifts (fixed point) of the four paintings in :meth:`_paint`
-        self._shifts = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], np.int32)[:, None]
-        self._shifts <<= _SHIFT - 1
+        # half a pixel along the rows (fixed point), for the paintings of :meth:`_paint`
+        self._half = np.array([1 << (_SHIFT - 1), 0], np.int32)
         # box corners → the k vertices of the bottom ring, then of the top ring
         self._ring = np.tile([0, 1, 2, 3] + [3] * (self._k - 4), 2)
         self._build_ground()
@@ -347,31 +346,38 @@ class Rasteriser:
         OpenCV's fill covers the pixels from ``round(x0)`` to ``round(x1)`` of a row, where
         sampling at pixel centres covers ``ceil(x0)`` to ``floor(x1)``: outlines come out half
         a pixel fatter on average. The same polygon moved half a pixel right covers
-        ``ceil(x0)…ceil(x1)``, moved half a pixel left ``floor(x0)…floor(x1)``; their
-        intersection is the centre-sampled row (and the same holds for the rows of a column
-        with shifts up and down). So the objects are painted four times, shifted ±½ px in u
-        and in v, as paint ranks (1 + position in ``order``), and each pixel takes the lowest
-        rank of the four: where the paintings agree that is the nearest object covering the
-        pixel centre, and where one of them shows a fattened outline another shows what lies
-        behind it. (Exact for axis-parallel outlines; within half a pixel for slanted ones.)
-        (One convex fill per polygon: OpenCV fills the polygons of
-        one call even-odd, which leaves holes where two objects overlap.)
+        ``ceil(x0)…ceil(x1)``, moved half a pixel left ``floor(x0)…floor(x1)``: where both
+        cover a pixel, the row's span is the centre-sampled one. Filled transposed (u and v
+        swapped, so OpenCV's rows are the image's columns) and moved ±½ px along v, the same
+        holds for each column's span. A pixel centre lies in a convex polygon exactly when it
+        lies in both its row's and its column's span, so the objects are painted four times
+        — two shifts, upright and transposed — as paint ranks (1 + position in ``order``),
+        and each pixel takes the lowest rank of the four: where the paintings agree that is
+        the nearest object covering the pixel centre, and where one of them shows a fattened
+        outline another shows what lies behind it. (One convex fill per polygon: OpenCV
+        fills the polygons of one call even-odd, which leaves holes where two objects
+        overlap.)
         """
-        shifts = self._shifts
-        ranks = np.zeros((4, *dst.shape), np.uint8 if len(order) < 255 else np.uint16)
-        r0, r1, r2, r3 = ranks
+        half = self._half
+        h, w = dst.shape
+        dtype = np.uint8 if len(order) < 255 else np.uint16
+        rows = np.zeros((2, h, w), dtype)
+        cols = np.zeros((2, w, h), dtype)
+        r0, r1 = rows
+        c0, c1 = cols
         fill, line = cv2.fillConvexPoly, cv2.LINE_8
         for rank, j in enumerate(order, start=1):
             pts = polys[j]
             if pts is not None:
-                q0, q1, q2, q3 = pts.reshape(1, -1, 2) + shifts
-                fill(r0, q0, rank, line, _SHIFT)
-                fill(r1, q1, rank, line, _SHIFT)
-                fill(r2, q2, rank, line, _SHIFT)
-                fill(r3, q3, rank, line, _SHIFT)
+                q = pts.reshape(-1, 2)
+                qt = q[:, ::-1]
+                fill(r0, q - half, rank, line, _SHIFT)
+                fill(r1, q + half, rank, line, _SHIFT)
+                fill(c0, qt - half, rank, line, _SHIFT)
+                fill(c1, qt + half, rank, line, _SHIFT)
         lut = np.zeros((2, len(order) + 1))
         lut[:, 1:] = rec[_CLS:][:2, order]
-        seen = np.minimum.reduce(ranks)
+        seen = np.minimum(np.minimum(r0, r1), np.minimum(c0, c1).T)
         hit = seen > 0
         top = seen[hit]
         dst[hit] = lut[0, top]

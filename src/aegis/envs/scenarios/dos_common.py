@@ -150,10 +150,8 @@ class DOSScenario(Scenario):
         accel = 0.0 if self._v_prev is None else (ego.speed - self._v_prev) / dt
         self._v_prev = ego.speed
         s_ego = float(self.path.project(ego.xy[None])[0][0])
-        front_to_conflict = self.hidden.ego_s_conflict - (s_ego + 0.5 * ego.length)
-        t_ego = arrival_time(
-            front_to_conflict, ego.speed, accel, v_max=self.config["ego"]["max_speed"]
-        )
+        to_conflict = self.hidden.ego_s_conflict - (s_ego + self.hidden.meet_at)
+        t_ego = arrival_time(to_conflict, ego.speed, accel, v_max=self.config["ego"]["max_speed"])
         self.hidden.advance(sim, world, t_ego, dt)
 
     def set_signals(self, *, ns_green: bool) -> None:
@@ -220,7 +218,10 @@ class HiddenActor:
         s_commit: arc length where it leaves the occluder's shadow [m].
         ego_s_conflict: arc length of the conflict point on the ego's path [m].
         timing: it aims to reach the conflict point at ``timing`` × the ego's predicted
-            arrival there (the ego's front bumper) [1]; < 1 means just before the ego.
+            arrival there [1]; < 1 means just before the ego.
+        meet_at: the point of the ego it aims at, ahead of the box centre [m]: the front
+            bumper for a slow pedestrian, the middle of the ego's side for a fast car (which
+            is in the ego's path only for a fraction of a second).
         v_max: top speed while adapting [m/s].
         v_min: least speed once committed [m/s].
         accel: speed change limit [m/s²].
@@ -240,6 +241,7 @@ class HiddenActor:
         v_min: float,
         accel: float,
         pedestrian: bool,
+        meet_at: float,
         s0: float = 0.0,
     ) -> None:
         if not 0.0 <= s_commit <= s_conflict:
@@ -247,6 +249,7 @@ class HiddenActor:
         self.aid, self.path, self.pedestrian = aid, path, pedestrian
         self.s_conflict, self.s_commit, self.ego_s_conflict = s_conflict, s_commit, ego_s_conflict
         self.timing, self.v_max, self.v_min, self.accel = timing, v_max, v_min, accel
+        self.meet_at = meet_at
         self.s, self.v = float(s0), 0.0
         self.committed = False
         #: simulation time at which it reached the conflict point [s] (None: not yet)
@@ -329,6 +332,7 @@ class PedestrianDOS(DOSScenario):
             v_min=p["ped_speed"],
             accel=4.0,
             pedestrian=True,
+            meet_at=2.25,
         )
         sim.add_walker("ped", self.walk_start()[0], walk.point_at(0.0), walk.heading_at(0.0))
         return hidden
@@ -360,6 +364,7 @@ class VehicleDOS(DOSScenario):
             v_min=self.params["hidden_speed"],
             accel=6.0,
             pedestrian=False,
+            meet_at=0.0,
             s0=pos - 2.25,
         )
 
