@@ -75,7 +75,8 @@ def _entry(foot: np.ndarray, cx: float, cy: float, dx: np.ndarray, dy: np.ndarra
     """Distance [m] along each ray ``(cx, cy) + t·(dx, dy)`` to the first edge of its
     footprint (``foot``: ``(2, K, n)``, one ray per footprint); inf where it misses."""
     px, py = foot[0], foot[1]  # (K, n)
-    ex, ey = np.roll(px, -1, axis=0) - px, np.roll(py, -1, axis=0) - py
+    nxt = np.r_[1 : len(px), 0]
+    ex, ey = px[nxt] - px, py[nxt] - py
     den = dx * ey - dy * ex
     wx, wy = px - cx, py - cy
     ok = np.abs(den) > 1e-12  # not parallel, not a repeated (padding) vertex
@@ -92,14 +93,16 @@ def ray_in_front(
     """For footprint pairs ``(ii[p], jj[p])`` of ``foot`` ``(2, K, m)`` seen from ``(cx,
     cy)``: +1 where ``ii`` is in front, −1 where ``jj`` is, 0 where no ray meets both. Casts
     the ray through the middle of the directions both span."""
-    lo, hi = _angle_ranges(foot, cx, cy)
-    a0, a1, b0, b1 = lo[ii], hi[ii], lo[jj], hi[jj]
+    pair = foot[:, :, np.concatenate([ii, jj])]  # (2, K, 2P): the ii side, then the jj side
+    lo, hi = _angle_ranges(pair, cx, cy)
+    n = ii.size
+    a0, a1, b0, b1 = lo[:n], hi[:n], lo[n:], hi[n:]
     shift = np.round(((b0 + b1) - (a0 + a1)) / (2.0 * _TAU)) * _TAU
     lo_p, hi_p = np.maximum(a0, b0 - shift), np.minimum(a1, b1 - shift)
     th = 0.5 * (lo_p + hi_p)
-    dx, dy = np.tile(np.cos(th), 2), np.tile(np.sin(th), 2)
-    both = _entry(foot[:, :, np.concatenate([ii, jj])], cx, cy, dx, dy)
-    ta, tb = both[: ii.size], both[ii.size :]
+    th = np.concatenate([th, th])
+    both = _entry(pair, cx, cy, np.cos(th), np.sin(th))
+    ta, tb = both[:n], both[n:]
     known = (hi_p > lo_p) & np.isfinite(ta) & np.isfinite(tb) & (ta != tb)
     return np.where(known, np.where(ta < tb, 1, -1), 0)
 

@@ -45,7 +45,6 @@ class LeftTurn(Scenario):
             start_distance=[24.0, 32.0],
             start_speed=[0.0, 3.0],
             goal_after=12.0,  # [m] into the exit edge
-            warmup=8.0,  # [s] of oncoming traffic before the ego appears
         )
         return cfg
 
@@ -90,13 +89,16 @@ class LeftTurn(Scenario):
         ego_pos = s_first - rng.uniform(*c["start_distance"]) + 2.25  # SUMO places the front
         ego_speed = rng.uniform(*c["start_speed"])
         v = float(rng.uniform(*oc["speed"]))
-        warm = c["warmup"]
+        # long enough for a car spawned at the end of the oncoming edge to be past every
+        # conflict point when the ego appears
+        warm = max(conf[1] for conf in self._conflicts.values()) - (self._nc_len - 2.0)
+        warm = round(max(warm / v, 0.0) + 1.0, 1)
         horizon = warm + c["time_limit"] * c["step_length"]
         # one stream (each platoon in a random lane), timed so that its first vehicle meets a
         # hurried ego in the junction. ``t`` is a vehicle's arrival at its own lane's conflict
         # point after the ego appears, shifted by the time a hurried ego (6 m/s) needs from
         # the first conflict point to that lane's; spawns happen at the start of the oncoming
-        # edge (front 4.5 m in). The stream runs ``warmup`` seconds before the ego appears, so
+        # edge (front 4.5 m in). The stream runs ``warm`` seconds before the ego appears, so
         # vehicles that are already inside the junction then are really there (an edge
         # position cannot place them) — in a large junction as in a small one.
         self._schedule: list[tuple[float, int]] = []
