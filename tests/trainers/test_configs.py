@@ -77,3 +77,105 @@ def test_overrides_are_typed_and_validated():
 
 def test_vanilla_forces_alpha_zero():
     assert load_config("td3", overrides=[("method", "vanilla")])["loss"]["alpha"] == 0.0
+
+
+def _leaves(d: dict, prefix: str = ""):
+    for k, v in d.items():
+        if isinstance(v, dict) and k != "scenario_config":
+            yield from _leaves(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+def _grid_points(sweep: dict) -> list[list[str]]:
+    """The command lines a wandb grid agent runs (``--key=value`` for each parameter)."""
+    import itertools
+
+    params = sweep["parameters"]
+    keys = sorted(params)
+    values = [params[k]["values"] if "values" in params[k] else [params[k]["value"]] for k in keys]
+    return [
+        [f"--{k}={v}" for k, v in zip(keys, combo, strict=True)]
+        for combo in itertools.product(*values)
+    ]
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=lambda p: p.stem)
+def test_sweep_runs_resolve_like_the_cli(path: Path):
+    """A sweep agent's ``--env.scenario=X`` loads the scenario's YAML, exactly as
+    ``--scenario X`` does: both resolve to the same config."""
+    from aegis.trainers.common import parse_cli
+
+    sweep = yaml.safe_load(path.read_text())
+    algo = sweep["program"].rsplit(".", 1)[-1]
+    for args in _grid_points(sweep):
+        swept, _ = parse_cli(algo, args, "test")
+        scenario = swept["env"]["scenario"]
+        rest = [a for a in args if not a.startswith("--env.scenario=")]
+        cli, _ = parse_cli(algo, ["--scenario", scenario, *rest], "test")
+        assert swept == cli, args
+        # and the scenario's YAML was read: each value it sets that the sweep does not
+        yml = CONFIG_DIR / f"{algo}_{scenario}.yaml"
+        if yml.exists():
+            swept_keys = {a[2:].split("=", 1)[0] for a in args}
+            if swept["method"] == "vanilla":
+                swept_keys.add("loss.alpha")  # vanilla is α = 0 by definition
+            for key, value in _leaves(yaml.safe_load(yml.read_text())):
+                if key not in swept_keys:
+                    node = swept
+                    for part in key.split("."):
+                        node = node[part]
+                    assert node == value, (key, node, value)
+
+
+def test_disagreeing_scenarios_are_refused():
+    from aegis.trainers.common import parse_cli
+
+    with pytest.raises(SystemExit):
+        parse_cli("td3", ["--scenario", "left_turn", "--env.scenario=car_following"], "test")
+
+
+def test_a_built_wheel_ships_the_configs(tmp_path: Path):
+    """The YAMLs are package data: a wheel has them and a config loads from it alone."""
+    import subprocess
+    import sys
+    import zipfile
+
+    root = Path(__file__).resolve().parents[2]
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(root),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    (wheel,) = tmp_path.glob("aegis-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "aegis/configs/td3_left_turn.yaml" in names
+    assert "aegis/configs/sweeps/td3_methods.yaml" in names
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    code = (
+        "import aegis, pathlib; from aegis.trainers.config import load_config;"
+        f"assert pathlib.Path(aegis.__file__).is_relative_to(pathlib.Path(r'{site}'));"
+        "c = load_config('td3', scenario='left_turn'); print(c['env']['action_repeat'])"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    expect = load_config("td3", scenario="left_turn")["env"]["action_repeat"]
+    assert out.stdout.strip() == str(expect)

@@ -34,7 +34,9 @@ def parse_cli(algo: str, argv: list[str] | None, description: str) -> tuple[dict
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--total-frames", type=int, default=None)
     p.add_argument("--run-dir", default=None)
-    p.add_argument("--config", default=None, help="YAML file (default configs/{algo}_{scenario})")
+    p.add_argument(
+        "--config", default=None, help="YAML file (default aegis/configs/{algo}_{scenario})"
+    )
     p.add_argument("--resume", action="store_true", help="continue from run-dir's checkpoint")
     args, rest = p.parse_known_args(argv)
     overrides = []
@@ -52,7 +54,14 @@ def parse_cli(algo: str, argv: list[str] | None, description: str) -> tuple[dict
         val = getattr(args, name)
         if val is not None:
             overrides.append((key, str(val)))
+    # a sweep agent names the scenario as a config key: it selects the scenario's YAML just
+    # as --scenario does
+    swept = [v for k, v in overrides if k == "env.scenario"]
     scenario = args.scenario
+    if swept:
+        if scenario is not None and swept[-1] != scenario:
+            p.error(f"--scenario {scenario!r} and --env.scenario={swept[-1]!r} disagree")
+        scenario = swept[-1]
     if args.resume and args.run_dir is None:
         p.error("--resume needs --run-dir")
     if args.resume and (Path(args.run_dir) / "config.yaml").exists():

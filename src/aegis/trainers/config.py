@@ -101,7 +101,8 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
-CONFIG_DIR = Path(__file__).resolve().parents[3] / "configs"
+#: the shipped YAMLs (package data: a wheel install has them too)
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
 
 def _merge(base: dict, over: dict, path: str = "") -> dict:
