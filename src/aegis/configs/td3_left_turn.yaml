@@ -1,5 +1,6 @@
-# TD3 on the unprotected left turn: paper hyperparameters (docs/training.md) except τ, the decision
-# every 4 SUMO steps and the scripted-driver warm-up (README "Training"); ~12 min to ≥ 0.8 success
+# TD3 on the unprotected left turn: the paper's hyperparameters (docs/training.md) except τ, the
+# decision every 4 SUMO steps and the scripted-driver warm-up (README "Training"); it does not reach a
+# goal yet (see the README)
 method: aegis
 total_frames: 20000
 env: {scenario: left_turn, town: train, frames: 3, action_repeat: 4}
