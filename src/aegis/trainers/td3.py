@@ -85,9 +85,10 @@ def _update(
             la.backward()
             opt_a.step()
             metrics.update({f"losses/{k}": float(v.detach()) for k, v in terms.items()})
+            if loss.guidance is not None:
+                # the guidance window counts the updates the KL term acts on: actor updates
+                loss.guidance.step()
         updater.step()
-        if loss.guidance is not None:
-            loss.guidance.step()
         updates += 1
     metrics["losses/loss_qvalue"] = float(lq.detach())
     return updates

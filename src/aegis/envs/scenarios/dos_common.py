@@ -43,7 +43,8 @@ CaseSpec = int | Literal["train", "eval"]
 
 
 class DOSScenario(Scenario):
-    """Base of ``dos1``–``dos4``: case table, trigger, signal control and a cautious expert.
+    """Base of ``dos1``–``dos4``: case table, the hidden actor's timing (module docstring),
+    signal control and a cautious expert.
 
     Args:
         case: a case index in [0, 25), or ``"train"`` / ``"eval"`` to draw a case of that
@@ -166,8 +167,9 @@ class DOSScenario(Scenario):
 
     # ---------------------------------------------------------------- expert
     def expert_action(self, world: WorldSnapshot, s_ego: float) -> float:
-        """Cautious driver with privileged state: brake when any actor's constant-velocity
-        prediction meets the ego's within 4 s, else cruise at 7 m/s (6 m/s near occluders)."""
+        """Cautious driver with privileged state: full brake when any moving actor's
+        constant-velocity prediction meets the ego's within 2.5 s, 3 m/s when within 4 s,
+        else cruise at 7 m/s."""
         ego, a = world.ego, world.actors
         v = ego.speed
         cruise = 7.0
@@ -191,7 +193,8 @@ class DOSScenario(Scenario):
 
 def arrival_time(dist: float, v: float, accel: float, *, v_max: float) -> float:
     """Time [s] to cover ``dist`` [m] from speed ``v`` [m/s] at constant ``accel`` [m/s²]
-    up to ``v_max`` [m/s]; ``inf`` when the motion stops first (or never starts)."""
+    up to ``v_max`` [m/s]; ``inf`` when the motion stops first, never starts, or the point is
+    not ahead (``dist <= 0``: no meeting to plan for)."""
     if dist <= 0.0:
         return math.inf
     if accel > 1e-3:

@@ -1,0 +1,67 @@
+"""The TD3 update loop: the guidance window counts actor updates, not critic updates."""
+
+from __future__ import annotations
+
+import torch
+
+from aegis.trainers.td3 import _update
+
+
+class _Guidance:
+    def __init__(self) -> None:
+        self.steps = 0
+
+    def step(self) -> None:
+        self.steps += 1
+
+
+class _Loss:
+    """Just enough of the guided TD3 loss for the update loop."""
+
+    def __init__(self) -> None:
+        self.w = torch.nn.Parameter(torch.ones(()))
+        self.guidance = _Guidance()
+
+    def value_loss(self, sample):
+        return (self.w - 2.0) ** 2, {}
+
+    def actor_terms(self, sample):
+        z = torch.zeros(())
+        return {"loss_actor": self.w**2, "loss_attention": z, "loss_ttc": z}
+
+
+class _Replay:
+    def sample(self):
+        return None
+
+
+class _Updater:
+    def __init__(self) -> None:
+        self.steps = 0
+
+    def step(self) -> None:
+        self.steps += 1
+
+
+def _run(n: int, policy_delay: int, train_actor: bool) -> tuple[int, int, int]:
+    loss, updater = _Loss(), _Updater()
+    opt = torch.optim.SGD([loss.w], lr=0.01)
+    updates = _update(
+        loss,
+        _Replay(),
+        opt,
+        opt,
+        updater,
+        n_updates=n,
+        policy_delay=policy_delay,
+        updates=0,
+        metrics={},
+        train_actor=train_actor,
+    )
+    return updates, loss.guidance.steps, updater.steps
+
+
+def test_guidance_counts_actor_updates_only():
+    assert _run(10, 1, True) == (10, 10, 10)
+    assert _run(10, 2, True) == (10, 5, 10)  # the actor (and its KL term) every 2nd update
+    assert _run(10, 1, False) == (10, 0, 10)  # critic-only warm-up updates
