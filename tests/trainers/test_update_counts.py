@@ -65,3 +65,27 @@ def test_guidance_counts_actor_updates_only():
     assert _run(10, 1, True) == (10, 10, 10)
     assert _run(10, 2, True) == (10, 5, 10)  # the actor (and its KL term) every 2nd update
     assert _run(10, 1, False) == (10, 0, 10)  # critic-only warm-up updates
+
+
+def test_a_cut_episode_does_not_leak_into_the_next_return():
+    from tensordict import TensorDict
+
+    from aegis.trainers.loop import EpisodeStats
+
+    def batch(rewards, dones):
+        n = len(rewards)
+        nxt = {
+            "done": torch.tensor(dones).reshape(n, 1),
+            "reward": torch.tensor(rewards, dtype=torch.float32).reshape(n, 1),
+            "goal": torch.tensor(dones).reshape(n, 1),
+            "collision": torch.zeros(n, 1, dtype=torch.bool),
+            "travelled": torch.zeros(n, 1),
+            "ttc": torch.full((n, 1), 5.0),
+        }
+        return TensorDict({"next": nxt}, [n])
+
+    stats = EpisodeStats()
+    stats.update(batch([5.0, 5.0], [False, False]))  # an episode in flight ...
+    stats.cut()  # ... cut by an evaluation (the collector restarts)
+    assert stats.update(batch([1.0, 2.0], [False, True])) == 1
+    assert stats.summary()["return"] == 3.0

@@ -53,6 +53,11 @@ class EpisodeStats:
                 self._ret = 0.0
         return ended
 
+    def cut(self) -> None:
+        """Forget the episode in flight: the collector was reset (for an evaluation) and
+        starts a new one, whose return must not include the cut one's."""
+        self._ret = 0.0
+
     def summary(self) -> dict[str, float]:
         if not self.recent:
             return {}

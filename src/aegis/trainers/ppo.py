@@ -141,6 +141,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             if frames >= next_eval:
                 metrics.update(timed_eval(env, actor, cfg, att, timers))
                 collector.reset()
+                stats.cut()
                 next_eval += ev["every_frames"]
             loggers.log(metrics, step=frames)
             checkpoint()  # one per batch: a PPO batch is minutes of work
