@@ -62,49 +62,54 @@ def separating_lines(foot: np.ndarray) -> np.ndarray:
     return out
 
 
-def _angle_ranges(foot: np.ndarray, cx: float, cy: float) -> tuple[np.ndarray, np.ndarray]:
-    """Directions [rad] from ``(cx, cy)`` spanned by each convex footprint ``(2, K, m)``,
-    as intervals around the direction to its vertex mean (so they never wrap)."""
-    dx, dy = foot[0] - cx, foot[1] - cy  # (K, m)
-    base = np.arctan2(dy.mean(axis=0), dx.mean(axis=0))
-    rel = (np.arctan2(dy, dx) - base + math.pi) % _TAU - math.pi
-    return base + rel.min(axis=0), base + rel.max(axis=0)
+def _angle_range(foot: list[list[float]], cx: float, cy: float) -> tuple[float, float]:
+    """Directions [rad] from ``(cx, cy)`` spanned by a convex footprint ``[[x…], [y…]]``, as
+    an interval around the direction to its vertex mean (so it never wraps)."""
+    xs, ys = foot
+    base = math.atan2(sum(ys) / len(ys) - cy, sum(xs) / len(xs) - cx)
+    rel = [
+        (math.atan2(y - cy, x - cx) - base + math.pi) % _TAU - math.pi
+        for x, y in zip(xs, ys, strict=True)
+    ]
+    return base + min(rel), base + max(rel)
 
 
-def _entry(foot: np.ndarray, cx: float, cy: float, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-    """Distance [m] along each ray ``(cx, cy) + t·(dx, dy)`` to the first edge of its
-    footprint (``foot``: ``(2, K, n)``, one ray per footprint); inf where it misses."""
-    px, py = foot[0], foot[1]  # (K, n)
-    nxt = np.r_[1 : len(px), 0]
-    ex, ey = px[nxt] - px, py[nxt] - py
-    den = dx * ey - dy * ex
-    wx, wy = px - cx, py - cy
-    ok = np.abs(den) > 1e-12  # not parallel, not a repeated (padding) vertex
-    den = np.where(ok, den, 1.0)
-    t = (wx * ey - wy * ex) / den
-    u = (wx * dy - wy * dx) / den
-    ok &= (u >= 0.0) & (u <= 1.0) & (t > 0.0)
-    return np.where(ok, t, np.inf).min(axis=0)
+def _entry(foot: list[list[float]], cx: float, cy: float, dx: float, dy: float) -> float:
+    """Distance [m] along the ray ``(cx, cy) + t·(dx, dy)`` to its first footprint edge
+    (inf where it misses)."""
+    xs, ys = foot
+    best = math.inf
+    n = len(xs)
+    for i in range(n):
+        px, py = xs[i], ys[i]
+        ex, ey = xs[(i + 1) % n] - px, ys[(i + 1) % n] - py
+        den = dx * ey - dy * ex
+        if abs(den) < 1e-12:
+            continue  # parallel, or a repeated (padding) vertex
+        wx, wy = px - cx, py - cy
+        t = (wx * ey - wy * ex) / den
+        u = (wx * dy - wy * dx) / den
+        if 0.0 <= u <= 1.0 and 0.0 < t < best:
+            best = t
+    return best
 
 
-def ray_in_front(
-    foot: np.ndarray, ii: np.ndarray, jj: np.ndarray, cx: float, cy: float
-) -> np.ndarray:
-    """For footprint pairs ``(ii[p], jj[p])`` of ``foot`` ``(2, K, m)`` seen from ``(cx,
-    cy)``: +1 where ``ii`` is in front, −1 where ``jj`` is, 0 where no ray meets both. Casts
-    the ray through the middle of the directions both span."""
-    pair = foot[:, :, np.concatenate([ii, jj])]  # (2, K, 2P): the ii side, then the jj side
-    lo, hi = _angle_ranges(pair, cx, cy)
-    n = ii.size
-    a0, a1, b0, b1 = lo[:n], hi[:n], lo[n:], hi[n:]
-    shift = np.round(((b0 + b1) - (a0 + a1)) / (2.0 * _TAU)) * _TAU
-    lo_p, hi_p = np.maximum(a0, b0 - shift), np.minimum(a1, b1 - shift)
-    th = 0.5 * (lo_p + hi_p)
-    th = np.concatenate([th, th])
-    both = _entry(pair, cx, cy, np.cos(th), np.sin(th))
-    ta, tb = both[:n], both[n:]
-    known = (hi_p > lo_p) & np.isfinite(ta) & np.isfinite(tb) & (ta != tb)
-    return np.where(known, np.where(ta < tb, 1, -1), 0)
+def ray_in_front(a: list[list[float]], b: list[list[float]], cx: float, cy: float) -> int:
+    """+1 if footprint ``a`` is in front of ``b`` seen from ``(cx, cy)``, −1 if ``b`` is, 0
+    if no ray meets both. Casts the ray through the middle of the directions both span.
+    (Python floats: the pairs that need it are one or two a frame.)"""
+    a0, a1 = _angle_range(a, cx, cy)
+    b0, b1 = _angle_range(b, cx, cy)
+    shift = round(((b0 + b1) - (a0 + a1)) / (2.0 * _TAU)) * _TAU
+    lo, hi = max(a0, b0 - shift), min(a1, b1 - shift)
+    if hi <= lo:
+        return 0
+    th = 0.5 * (lo + hi)
+    dx, dy = math.cos(th), math.sin(th)
+    ta, tb = _entry(a, cx, cy, dx, dy), _entry(b, cx, cy, dx, dy)
+    if math.isinf(ta) or math.isinf(tb) or ta == tb:
+        return 0
+    return 1 if ta < tb else -1
 
 
 class DepthOrder:
@@ -158,9 +163,12 @@ class DepthOrder:
         s = line[:, 0] * c[0] + line[:, 1] * c[1]
         f[static & (s <= line[:, 2])] = 1  # camera on ii's side
         f[static & (s >= line[:, 3])] = -1
-        rest = (~static).nonzero()[0]
-        if rest.size:
-            f[rest] = ray_in_front(foot, ii[rest], jj[rest], float(c[0]), float(c[1]))
+        rest = (~static).nonzero()[0].tolist()
+        if rest:
+            cx, cy = float(c[0]), float(c[1])
+            for p in rest:
+                i, j = int(ii[p]), int(jj[p])
+                f[p] = ray_in_front(foot[:, :, i].tolist(), foot[:, :, j].tolist(), cx, cy)
         rank = np.empty(m, np.int64)
         rank[order] = np.arange(m)
         front = np.where(f > 0, ii, jj)[f != 0]

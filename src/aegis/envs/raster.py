@@ -12,6 +12,7 @@ numpy for the projection, ``cv2.warpPerspective`` / ``cv2.fillConvexPoly`` for t
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import cv2
@@ -358,23 +359,36 @@ class Rasteriser:
         fills the polygons of one call even-odd, which leaves holes where two objects
         overlap.)
         """
-        half = self._half
         h, w = dst.shape
         dtype = np.uint8 if len(order) < 255 else np.uint16
         rows = np.zeros((2, h, w), dtype)
         cols = np.zeros((2, w, h), dtype)
         r0, r1 = rows
         c0, c1 = cols
-        fill, line = cv2.fillConvexPoly, cv2.LINE_8
-        for rank, j in enumerate(order, start=1):
-            pts = polys[j]
-            if pts is not None:
-                q = pts.reshape(-1, 2)
-                qt = q[:, ::-1]
-                fill(r0, q - half, rank, line, _SHIFT)
-                fill(r1, q + half, rank, line, _SHIFT)
-                fill(c0, qt - half, rank, line, _SHIFT)
-                fill(c1, qt + half, rank, line, _SHIFT)
+        # every polygon's points in one array, shifted four ways at once; each polygon is
+        # then a slice of rows
+        drawn = [j for j in order if polys[j] is not None]
+        if drawn:
+            parts = [polys[j] for j in drawn]  # (n, 1, 2) each
+            ends = list(itertools.accumulate(len(p) for p in parts))
+            pts = np.concatenate(parts).reshape(-1, 2)
+            pts_t = np.ascontiguousarray(pts[:, ::-1])
+            lo, hi, lo_t, hi_t = (
+                pts - self._half,
+                pts + self._half,
+                pts_t - self._half,
+                pts_t + self._half,
+            )
+            rank_of = {j: r for r, j in enumerate(order, start=1)}
+            fill, line = cv2.fillConvexPoly, cv2.LINE_8
+            a = 0
+            for j, b in zip(drawn, ends, strict=True):
+                rank = rank_of[j]
+                fill(r0, lo[a:b], rank, line, _SHIFT)
+                fill(r1, hi[a:b], rank, line, _SHIFT)
+                fill(c0, lo_t[a:b], rank, line, _SHIFT)
+                fill(c1, hi_t[a:b], rank, line, _SHIFT)
+                a = b
         lut = np.zeros((2, len(order) + 1))
         lut[:, 1:] = rec[_CLS:][:2, order]
         seen = np.minimum(np.minimum(r0, r1), np.minimum(c0, c1).T)
@@ -393,7 +407,7 @@ class Rasteriser:
         area, clipped = cv2.intersectConvexConvex(hull, self._band[k])
         if clipped is None or area <= 0:
             return None
-        return (clipped.reshape(-1, 2) * (1 << _SHIFT)).astype(np.int32)
+        return (clipped.reshape(-1, 1, 2) * (1 << _SHIFT)).astype(np.int32)
 
     def _clip_near(self, h: np.ndarray) -> np.ndarray:
         """Image points ``(m, 2)`` [px] of a prism's vertices in front of the near plane and
