@@ -179,3 +179,12 @@ def test_a_built_wheel_ships_the_configs(tmp_path: Path):
     assert out.returncode == 0, out.stderr[-2000:]
     expect = load_config("td3", scenario="left_turn")["env"]["action_repeat"]
     assert out.stdout.strip() == str(expect)
+
+
+def test_cam_is_refused_with_one_line(capsys):
+    from aegis.trainers.common import parse_cli
+
+    with pytest.raises(SystemExit):
+        parse_cli("td3", ["--scenario", "left_turn", "--method", "cam"], "test")
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "'cam' (CAM-guided) is not implemented yet" in err and "aegis" in err
