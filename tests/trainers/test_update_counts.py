@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from aegis.trainers.td3 import _update
@@ -23,7 +24,8 @@ class _Loss:
         self.guidance = _Guidance()
 
     def value_loss(self, sample):
-        return (self.w - 2.0) ** 2, {}
+        q = self.w.detach()
+        return (self.w - 2.0) ** 2, {"pred_value": q, "target_value": q}
 
     def actor_terms(self, sample):
         z = torch.zeros(())
@@ -89,3 +91,16 @@ def test_a_cut_episode_does_not_leak_into_the_next_return():
     stats.cut()  # ... cut by an evaluation (the collector restarts)
     assert stats.update(batch([1.0, 2.0], [False, True])) == 1
     assert stats.summary()["return"] == 3.0
+
+
+def test_action_metrics_describe_the_collected_actions():
+    from tensordict import TensorDict
+
+    from aegis.trainers.loop import action_metrics
+
+    a = torch.tensor([-1.0, -1.0, 0.0, 0.5, 1.0]).reshape(5, 1)
+    m = action_metrics(TensorDict({"action": a}, [5]))
+    assert m["train/action_full_brake"] == pytest.approx(0.4)
+    assert m["train/action_full_throttle"] == pytest.approx(0.2)
+    assert m["train/action_p50"] == pytest.approx(0.0)
+    assert m["train/action_mean"] == pytest.approx(-0.1)

@@ -95,7 +95,8 @@ def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTrans
 def evaluate(
     env: EnvBase, policy, episodes: int, max_steps: int, att: AttentionMapTransform | None = None
 ) -> dict[str, float]:
-    """Deterministic rollouts; success, collision, return, survival distance, TTC, time.
+    """Deterministic rollouts; how they end (success, collision, timeout), return, survival
+    distance, TTC, time.
 
     Driving evaluation needs no attention targets: ``att`` is switched off meanwhile.
     """
@@ -109,8 +110,10 @@ def evaluate(
         for _ in range(episodes):
             r = env.rollout(max_steps, policy, break_when_any_done=True)
             nxt = r["next"]
-            out["success"] += float(nxt["goal"][-1])
-            out["collision"] += float(nxt["collision"][-1])
+            goal, hit = bool(nxt["goal"][-1]), bool(nxt["collision"][-1])
+            out["success"] += float(goal)
+            out["collision"] += float(hit)
+            out["timeout"] += float(not (goal or hit))  # ran out of time (or max_steps)
             out["return"] += float(nxt["reward"].sum())
             out["travelled"] += float(nxt["travelled"][-1])
             out["ttc"] += float(nxt["ttc"].mean())
@@ -159,6 +162,22 @@ def final_summary(
         "timers": timers,
         "train": stats.summary(),
         "attention_seconds": getattr(att, "seconds", 0.0),
+    }
+
+
+def action_metrics(batch: TensorDictBase) -> dict[str, float]:
+    """How the collected actions are distributed (a histogram a csv can hold): mean, std,
+    10/50/90 % quantiles and the shares at full brake and full throttle."""
+    a = batch["action"].detach().reshape(-1).float()
+    q = torch.quantile(a, torch.tensor([0.1, 0.5, 0.9]))
+    return {
+        "train/action_mean": float(a.mean()),
+        "train/action_std": float(a.std()) if a.numel() > 1 else 0.0,
+        "train/action_p10": float(q[0]),
+        "train/action_p50": float(q[1]),
+        "train/action_p90": float(q[2]),
+        "train/action_full_brake": float((a <= -0.95).float().mean()),
+        "train/action_full_throttle": float((a >= 0.95).float().mean()),
     }
 
 

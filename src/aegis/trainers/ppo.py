@@ -32,6 +32,7 @@ from aegis.trainers.common import (
 from aegis.trainers.factories import make_env, make_ppo_loss, make_ppo_modules, set_torch_threads
 from aegis.trainers.loop import (
     EpisodeStats,
+    action_metrics,
     add_attention,
     batch_metrics,
     final_summary,
@@ -138,6 +139,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
+            metrics.update(action_metrics(batch))
             if frames >= next_eval:
                 metrics.update(timed_eval(env, actor, cfg, att, timers))
                 collector.reset()

@@ -41,6 +41,7 @@ from aegis.trainers.factories import (
 )
 from aegis.trainers.loop import (
     EpisodeStats,
+    action_metrics,
     add_attention,
     batch_metrics,
     final_summary,
@@ -74,7 +75,7 @@ def _update(
     ``train_actor=False`` updates the critic (and the targets) only."""
     for _ in range(n_updates):
         sample = rb.sample()
-        lq, _ = loss.value_loss(sample)
+        lq, meta = loss.value_loss(sample)
         opt_c.zero_grad(set_to_none=True)
         lq.backward()
         opt_c.step()
@@ -91,6 +92,9 @@ def _update(
         updater.step()
         updates += 1
     metrics["losses/loss_qvalue"] = float(lq.detach())
+    # the critics' values against their TD targets on the last sample
+    metrics["losses/q_pred"] = float(meta["pred_value"].mean())
+    metrics["losses/q_target"] = float(meta["target_value"].mean())
     return updates
 
 
@@ -258,6 +262,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
+            metrics.update(action_metrics(batch))
             metrics.update(
                 {"train/sigma": float(explore[1].sigma), "train/lr_actor": sch_a.get_last_lr()[0]}
             )
