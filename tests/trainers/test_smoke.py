@@ -14,7 +14,13 @@ import pytest
 import torch
 import yaml
 
-FAST = ["--network.hidden=32", "--logger.backend=none", "--eval.episodes=1", "--threads=1"]
+FAST = [
+    "--network.hidden=32",
+    "--logger.backend=none",
+    "--eval.episodes=1",
+    "--eval.test_episodes=1",
+    "--threads=1",
+]
 TD3_FAST = [*FAST, "--replay_buffer.batch_size=4"]
 
 
@@ -65,7 +71,13 @@ def test_td3_entry_point(tmp_path, method):
     assert cfg["method"] == method and cfg["env"]["scenario"] == "left_turn"
     assert (run / "git.txt").read_text().strip()
     assert list(run.glob("replay-*"))
-    assert (run / "summary.yaml").exists()
+    summary = yaml.safe_load((run / "summary.yaml").read_text())
+    # the actor kept by train-town success drove the unseen test town at the end
+    test = summary["test"]
+    assert test["kept_at_frames"] in (100, 200) and 0.0 <= test["success"] <= 1.0
+    kept = torch.load(run / "best_actor.pt", weights_only=True)
+    assert kept["frames"] == test["kept_at_frames"] and kept["actor"]
+    assert (run / "metrics" / "scalars" / "test" / "success.csv").exists()
 
 
 def test_ppo_entry_point(tmp_path):
@@ -91,6 +103,9 @@ def test_ppo_entry_point(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
     assert ck["frames"] == 128 and ck["updates"] == 4
+    # DOS: the kept actor drove all 20 evaluation cases of the unseen town
+    test = yaml.safe_load((run / "summary.yaml").read_text())["test"]
+    assert test["steps"] >= 20 and test["kept_at_frames"] == 128
 
 
 def test_unknown_scenario_exits_with_valid_list():

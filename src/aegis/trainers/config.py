@@ -31,7 +31,9 @@ _COMMON: dict[str, Any] = {
     },
     "network": {"channels": [6, 16], "d": 12, "hidden": 256},
     "attention": {"grid": None, "switch_off": True},  # maps on the machine grid; off after window
-    "eval": {"every_frames": 10_000, "episodes": 5},
+    # periodic train-town evaluations keep the best actor; at the end it drives the unseen
+    # test town (test_episodes seeds; DOS: the 20 evaluation cases)
+    "eval": {"every_frames": 10_000, "episodes": 5, "test_town": True, "test_episodes": 10},
     "logger": {"backend": "wandb", "project": "aegis", "mode": "auto", "csv": True},
     "checkpoint": {"every_frames": 5_000, "replay": True},
 }

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import collections
 import logging
+import os
 import time
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -12,8 +14,9 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from aegis.envs.scenarios.dos_common import EVAL_CASES
 from aegis.envs.transforms import AttentionMapTransform, RandomAttention
-from aegis.trainers.factories import machine_grid
+from aegis.trainers.factories import machine_grid, make_env
 
 log = logging.getLogger(__name__)
 
@@ -143,6 +146,7 @@ def final_summary(
     actor,
     loggers,
     cfg: dict[str, Any],
+    best: BestActor,
     *,
     frames: int,
     updates: int,
@@ -150,11 +154,15 @@ def final_summary(
     timers: dict[str, float],
     att,
 ) -> dict[str, Any]:
-    """Closing evaluation (logged at the last frame) and the run summary."""
+    """Closing train-town evaluation (logged at the last frame, offered to ``best``), then
+    ``env`` is closed and — with ``eval.test_town`` — the kept actor drives the unseen test
+    town (:func:`final_test`); returns the run summary."""
     max_steps = env.base_env.scenario.config["time_limit"] + 5
     r = evaluate(env, actor, cfg["eval"]["episodes"], max_steps, att)
     loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
-    return {
+    best.offer(actor, r["success"], frames)
+    env.close()  # one simulation per process: the test town needs its own
+    out = {
         "eval": r,
         "frames": frames,
         "updates": updates,
@@ -163,6 +171,75 @@ def final_summary(
         "train": stats.summary(),
         "attention_seconds": getattr(att, "seconds", 0.0),
     }
+    if cfg["eval"]["test_town"]:
+        out["test"] = final_test(cfg, actor, best, loggers, frames=frames)
+    return out
+
+
+class BestActor:
+    """The actor weights of the best periodic train-town evaluation (by success rate; the
+    later of equal ones), kept in ``best_actor.pt`` in the run directory (atomic write). The
+    unseen test town never selects anything: it only evaluates what this kept."""
+
+    def __init__(self, run: Path) -> None:
+        self.path = Path(run) / "best_actor.pt"
+        self.success: float | None = None
+        self.frames: int | None = None
+
+    def offer(self, actor: torch.nn.Module, success: float, frames: int) -> None:
+        if self.success is not None and success < self.success:
+            return
+        self.success, self.frames = float(success), int(frames)
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        torch.save({"actor": actor.state_dict(), **self.state_dict()}, tmp)
+        os.replace(tmp, self.path)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"success": self.success, "frames": self.frames}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.success, self.frames = state["success"], state["frames"]
+
+    def restore(self, actor: torch.nn.Module) -> bool:
+        """Load the kept weights into ``actor``; False if none were kept."""
+        if not self.path.exists():
+            return False
+        try:
+            state = torch.load(self.path, weights_only=True, map_location="cpu")
+        except Exception as err:
+            raise RuntimeError(f"{str(self.path)!r} is corrupt or incompatible: {err}") from err
+        actor.load_state_dict(state["actor"])
+        return True
+
+
+def evaluate_test_town(cfg: dict[str, Any], actor, *, episodes: int) -> dict[str, float]:
+    """``actor`` in the unseen test town: the 20 evaluation cases of a DOS scenario (one
+    episode each), else ``episodes`` seeded episodes. Opens (and closes) its own env: call it
+    after the training env is closed (libsumo is one simulation per process)."""
+    dos = cfg["env"]["scenario"].startswith("dos")
+    env = make_env(cfg, town="test", case="eval" if dos else None)
+    try:
+        env.set_seed(cfg["seed"] + 10_000)
+        scenario = env.base_env.scenario
+        max_steps = scenario.config["time_limit"] + 5
+        if not dos:
+            return evaluate(env, actor, episodes, max_steps)
+        runs = []
+        for case in EVAL_CASES:
+            scenario.case = case
+            runs.append(evaluate(env, actor, 1, max_steps))
+        return {k: sum(r[k] for r in runs) / len(runs) for k in runs[0]}
+    finally:
+        env.close()
+
+
+def final_test(cfg: dict[str, Any], actor, best: BestActor, loggers, *, frames: int) -> dict:
+    """The kept actor (:class:`BestActor`) in the unseen test town, logged as ``test/``;
+    returns the metrics with the frame count and train-town success it was kept at."""
+    best.restore(actor)
+    r = evaluate_test_town(cfg, actor, episodes=cfg["eval"]["test_episodes"])
+    loggers.log({f"test/{k}": v for k, v in r.items()}, step=frames)
+    return {**r, "kept_at_frames": best.frames, "kept_train_success": best.success}
 
 
 def action_metrics(batch: TensorDictBase) -> dict[str, float]:

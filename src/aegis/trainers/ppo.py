@@ -31,6 +31,7 @@ from aegis.trainers.common import (
 )
 from aegis.trainers.factories import make_env, make_ppo_loss, make_ppo_modules, set_torch_threads
 from aegis.trainers.loop import (
+    BestActor,
     EpisodeStats,
     action_metrics,
     add_attention,
@@ -59,12 +60,14 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     o = cfg["optim"]
     opt = torch.optim.Adam(loss.parameters(), lr=o["lr"])
     stats = EpisodeStats()
+    best = BestActor(run)
     frames = updates = 0
     if resume:
         ck = load_checkpoint(run)
         loss.load_state_dict(ck["loss"])
         opt.load_state_dict(ck["opt"])
         frames, updates, stats.episodes = ck["frames"], ck["updates"], ck["episodes"]
+        best.load_state_dict(ck.get("best", best.state_dict()))
         set_rng_state(ck["rng"])
         env.base_env._rng.bit_generator.state = ck["env_rng"]
         log.info("resumed %s at %d frames, %d updates", run, frames, updates)
@@ -101,10 +104,12 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 "updates": updates,
                 "episodes": stats.episodes,
                 "rng": rng_state(),
+                "best": best.state_dict(),
                 "env_rng": env.base_env._rng.bit_generator.state,
             },
         )
 
+    env_open = True
     bar = tqdm(total=cfg["total_frames"], initial=frames, unit="frame", dynamic_ncols=True)
     t_last = time.perf_counter()
     try:
@@ -142,6 +147,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             metrics.update(action_metrics(batch))
             if frames >= next_eval:
                 metrics.update(timed_eval(env, actor, cfg, att, timers))
+                best.offer(actor, metrics["eval/success"], frames)
                 collector.reset()
                 stats.cut()
                 next_eval += ev["every_frames"]
@@ -149,12 +155,14 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             checkpoint()  # one per batch: a PPO batch is minutes of work
             show_progress(bar, n, stats, updates)
             t_last = time.perf_counter()
+        env_open = False  # final_summary closes it
         summary.update(
             final_summary(
                 env,
                 actor,
                 loggers,
                 cfg,
+                best,
                 frames=frames,
                 updates=updates,
                 stats=stats,
@@ -166,7 +174,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         bar.close()
         collector.shutdown()
         loggers.close()
-        env.close()
+        if env_open:
+            env.close()
     return summary
 
 

@@ -40,6 +40,7 @@ from aegis.trainers.factories import (
     set_torch_threads,
 )
 from aegis.trainers.loop import (
+    BestActor,
     EpisodeStats,
     action_metrics,
     add_attention,
@@ -146,6 +147,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         batch_size=cfg["replay_buffer"]["batch_size"],
     )
     stats = EpisodeStats()
+    best = BestActor(run)
     lc = cfg["loss"]
     nstep = (
         MultiStepReturns(gamma=lc["gamma"], n_steps=lc["n_steps"]) if lc["n_steps"] > 1 else None
@@ -167,6 +169,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         if "replay_dir" in ck:
             rb.loads(run / ck["replay_dir"])
         frames, updates, stats.episodes = ck["frames"], ck["updates"], ck["episodes"]
+        best.load_state_dict(ck.get("best", best.state_dict()))
         bc_done = ck.get("bc_done", bc_done)
         set_rng_state(ck["rng"])
         env.base_env._rng.bit_generator.state = ck["env_rng"]
@@ -209,11 +212,13 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 "episodes": stats.episodes,
                 "bc_done": bc_done,
                 "rng": rng_state(),
+                "best": best.state_dict(),
                 "env_rng": env.base_env._rng.bit_generator.state,
             },
             rb if cfg["checkpoint"]["replay"] else None,
         )
 
+    env_open = True
     bar = tqdm(total=cfg["total_frames"], initial=frames, unit="frame", dynamic_ncols=True)
     t_last = time.perf_counter()
     try:
@@ -268,6 +273,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             )
             if frames >= next_eval:
                 metrics.update(timed_eval(env, actor, cfg, att, timers))
+                best.offer(actor, metrics["eval/success"], frames)
                 collector.reset()
                 stats.cut()
                 next_eval += ev["every_frames"]
@@ -278,12 +284,14 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             show_progress(bar, n, stats, updates)
             t_last = time.perf_counter()
         checkpoint()
+        env_open = False  # final_summary closes it
         summary.update(
             final_summary(
                 env,
                 actor,
                 loggers,
                 cfg,
+                best,
                 frames=frames,
                 updates=updates,
                 stats=stats,
@@ -295,7 +303,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         bar.close()
         collector.shutdown()
         loggers.close()
-        env.close()
+        if env_open:
+            env.close()
     return summary
 
 
