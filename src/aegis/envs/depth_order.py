@@ -120,10 +120,19 @@ class DepthOrder:
             repeating a vertex), whose separating lines are computed here once.
     """
 
+    #: separating lines per town (the policy's and the attention network's rasterisers of an
+    #: env share a town; computing them takes ~0.3 s for 200 prisms)
+    _cache: dict[bytes, np.ndarray] = {}
+
     def __init__(self, static_foot: np.ndarray) -> None:
-        foot = np.asarray(static_foot, dtype=np.float64)
-        # (an empty town keeps one junk row: actors' index −1 reads it, masked)
-        self.sep = separating_lines(foot) if len(foot) else np.full((1, 1, 4), np.nan)
+        foot = np.ascontiguousarray(static_foot, dtype=np.float64)
+        key = foot.tobytes() + repr(foot.shape).encode()
+        if key not in self._cache:
+            # (an empty town keeps one junk row: actors' index −1 reads it, masked)
+            sep = separating_lines(foot) if len(foot) else np.full((1, 1, 4), np.nan)
+            sep.setflags(write=False)  # shared by every rasteriser of the town
+            self._cache[key] = sep
+        self.sep = self._cache[key]
 
     def __call__(
         self, rec: np.ndarray, foot: np.ndarray, box: np.ndarray, c: np.ndarray, sid: np.ndarray
