@@ -114,12 +114,8 @@ class PixelDriver:
     def _command(self, accel: float) -> float:
         a = min(max(accel, -self.max_brake), self.max_accel)
         action = a / self.max_accel if a >= 0 else a / self.max_brake
-        v = self.speed
-        self.speed_change += a * self.dt
         # it cannot go slower than standing still
-        self.speed_change = max(self.speed_change, -ASSUMED_START_SPEED[self.family])
-        if v == 0.0 and a < 0:
-            self.speed_change = -ASSUMED_START_SPEED[self.family]
+        self.speed_change = max(self.speed_change + a * self.dt, -ASSUMED_START_SPEED[self.family])
         return float(action)
 
     def _hold(self, v_target: float, gain: float = 1.5) -> float:

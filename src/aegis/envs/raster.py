@@ -12,7 +12,6 @@ numpy for the projection, ``cv2.warpPerspective`` / ``cv2.fillConvexPoly`` for t
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import cv2
@@ -367,11 +366,9 @@ class Rasteriser:
         c0, c1 = cols
         # every polygon's points in one array, shifted four ways at once; each polygon is
         # then a slice of rows
-        drawn = [j for j in order if polys[j] is not None]
+        drawn = [polys[j] for j in order if polys[j] is not None]  # (n, 1, 2) each
         if drawn:
-            parts = [polys[j] for j in drawn]  # (n, 1, 2) each
-            ends = list(itertools.accumulate(len(p) for p in parts))
-            pts = np.concatenate(parts).reshape(-1, 2)
+            pts = np.concatenate(drawn).reshape(-1, 2)
             pts_t = np.ascontiguousarray(pts[:, ::-1])
             lo, hi, lo_t, hi_t = (
                 pts - self._half,
@@ -379,11 +376,12 @@ class Rasteriser:
                 pts_t - self._half,
                 pts_t + self._half,
             )
-            rank_of = {j: r for r, j in enumerate(order, start=1)}
             fill, line = cv2.fillConvexPoly, cv2.LINE_8
             a = 0
-            for j, b in zip(drawn, ends, strict=True):
-                rank = rank_of[j]
+            for rank, j in enumerate(order, start=1):
+                if polys[j] is None:
+                    continue
+                b = a + len(polys[j])
                 fill(r0, lo[a:b], rank, line, _SHIFT)
                 fill(r1, hi[a:b], rank, line, _SHIFT)
                 fill(c0, lo_t[a:b], rank, line, _SHIFT)

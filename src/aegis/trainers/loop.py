@@ -95,6 +95,11 @@ def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTrans
     return t
 
 
+def episode_steps(env) -> int:
+    """Decisions an evaluation rollout may take: the scenario's time limit, and a margin."""
+    return env.base_env.scenario.config["time_limit"] + 5
+
+
 def evaluate(
     env: EnvBase, policy, episodes: int, max_steps: int, att: AttentionMapTransform | None = None
 ) -> dict[str, float]:
@@ -157,8 +162,7 @@ def final_summary(
     """Closing train-town evaluation (logged at the last frame, offered to ``best``), then
     ``env`` is closed and — with ``eval.test_town`` — the kept actor drives the unseen test
     town (:func:`final_test`); returns the run summary."""
-    max_steps = env.base_env.scenario.config["time_limit"] + 5
-    r = evaluate(env, actor, cfg["eval"]["episodes"], max_steps, att)
+    r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att)
     loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
     best.offer(actor, r["success"], frames)
     env.close()  # one simulation per process: the test town needs its own
@@ -220,14 +224,12 @@ def evaluate_test_town(cfg: dict[str, Any], actor, *, episodes: int) -> dict[str
     env = make_env(cfg, town="test", case="eval" if dos else None)
     try:
         env.set_seed(cfg["seed"] + 10_000)
-        scenario = env.base_env.scenario
-        max_steps = scenario.config["time_limit"] + 5
         if not dos:
-            return evaluate(env, actor, episodes, max_steps)
+            return evaluate(env, actor, episodes, episode_steps(env))
         runs = []
         for case in EVAL_CASES:
-            scenario.case = case
-            runs.append(evaluate(env, actor, 1, max_steps))
+            env.base_env.scenario.case = case
+            runs.append(evaluate(env, actor, 1, episode_steps(env)))
         return {k: sum(r[k] for r in runs) / len(runs) for k in runs[0]}
     finally:
         env.close()
@@ -282,9 +284,7 @@ def batch_metrics(
 def timed_eval(env, actor, cfg: dict[str, Any], att, timers: dict[str, float]) -> dict[str, float]:
     """A periodic train-town evaluation, timed into ``timers["eval"]``; ``eval/`` metrics."""
     t0 = time.perf_counter()
-    r = evaluate(
-        env, actor, cfg["eval"]["episodes"], env.base_env.scenario.config["time_limit"] + 5, att
-    )
+    r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att)
     timers["eval"] += time.perf_counter() - t0
     return {f"eval/{k}": v for k, v in r.items()}
 
