@@ -1,12 +1,14 @@
-"""Evidence that TD3 learns: success rate vs env frames in the train town, with wall-clock.
+"""Evidence that the trainers learn: success vs decisions in the train town, with wall-clock.
 
     python benchmarks/learning_curves.py --scenarios left_turn car_following \\
-        --methods aegis vanilla --seeds 0 1 2 --frames 20000 [--parallel 2] [--extra --k=v …]
+        --methods aegis vanilla --seeds 0 1 2 --frames 8000 [--parallel 2] [--extra --k=v …]
+    python benchmarks/learning_curves.py --algo ppo --scenarios dos1 dos2 --frames 200000
 
-Each run is a real ``aegis.trainers.td3`` process (one torch thread; ``--parallel`` runs at
-once); the script reads the runs' csv metrics and prints eval success per evaluated frame
-count, the final train-town success and wall-clock per run, and the mean ± std over seeds.
-Runs that exist are reused (``--resume`` continues them).
+Each run is a real ``aegis.trainers.td3`` / ``ppo`` process (one torch thread; ``--parallel``
+runs at once); the script reads the runs' csv metrics and prints eval success per evaluated
+decision count, the final train-town success, the kept actor's unseen-test-town success
+(``summary.yaml``) and wall-clock per run, and the mean ± std over seeds. Runs that exist are
+reused (``--resume`` continues them).
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ import sys
 import time
 from pathlib import Path
 
+import yaml
+
 
 def _csv(run: Path, name: str) -> list[tuple[int, float]]:
     f = run / "metrics" / "scalars" / f"{name}.csv"
@@ -30,14 +34,22 @@ def _csv(run: Path, name: str) -> list[tuple[int, float]]:
         return [(int(float(r[0])), float(r[1])) for r in csv.reader(fh) if r]
 
 
+def _test_success(run: Path) -> float:
+    f = run / "summary.yaml"
+    if not f.exists():
+        return float("nan")
+    test = (yaml.safe_load(f.read_text()) or {}).get("test") or {}
+    return float(test.get("success", float("nan")))
+
+
 def launch(
-    scenario: str, method: str, seed: int, frames: int, root: Path, extra: list[str]
+    algo: str, scenario: str, method: str, seed: int, frames: int, root: Path, extra: list[str]
 ) -> subprocess.Popen:
     run = root / f"{scenario}__{method}__{seed}"
     args = [
         sys.executable,
         "-m",
-        "aegis.trainers.td3",
+        f"aegis.trainers.{algo}",
         "--scenario",
         scenario,
         "--method",
@@ -60,6 +72,7 @@ def launch(
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--algo", choices=["td3", "ppo"], default="td3")
     p.add_argument("--scenarios", nargs="+", default=["left_turn", "car_following"])
     p.add_argument("--methods", nargs="+", default=["aegis", "vanilla"])
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
@@ -80,13 +93,14 @@ def main() -> None:
     while jobs or running:
         while jobs and len(running) < args.parallel:
             job = jobs.pop(0)
-            running.append((launch(*job, args.frames, args.root, args.extra), job, time.time()))
+            proc = launch(args.algo, *job, args.frames, args.root, args.extra)
+            running.append((proc, job, time.time()))
         for proc, job, t0 in list(running):
             if proc.poll() is not None:
                 wall[job] = time.time() - t0
                 running.remove((proc, job, t0))
         time.sleep(5)
-    print(f"\n{'run':28s} {'frames':>7s} {'wall [min]':>10s}  eval success by frames")
+    print(f"\n{'run':28s} {'frames':>7s} {'wall [min]':>10s} {'test':>5s}  eval success by frames")
     finals: dict[tuple, list[float]] = {}
     for sc, me, se in itertools.product(args.scenarios, args.methods, args.seeds):
         run = args.root / f"{sc}__{me}__{se}"
@@ -96,7 +110,7 @@ def main() -> None:
         finals.setdefault((sc, me), []).append(last)
         print(
             f"{run.name:28s} {ev[-1][0] if ev else 0:7d} "
-            f"{wall.get((sc, me, se), float('nan')) / 60:10.1f}  {curve}"
+            f"{wall.get((sc, me, se), float('nan')) / 60:10.1f} {_test_success(run):5.2f}  {curve}"
         )
     print("\nfinal train-town eval success, mean ± std over seeds")
     for (sc, me), v in finals.items():

@@ -267,3 +267,52 @@ def test_twin_heads_reject_two_nets():
             num_qvalue_nets=2,
             action_spec=spec,
         )
+
+
+def _demo_loss(weight: float):
+    spec = Bounded(-1.0, 1.0, (1,))
+    cfg = {**CFG, "method": "vanilla", "loss": {**CFG["loss"], "demo_bc": weight}}
+    actor, critic, _ = make_td3_modules(cfg, spec)
+    return make_td3_loss(cfg, actor, critic, spec)
+
+
+def test_demo_bc_by_hand_q_filter_and_gradients():
+    torch.manual_seed(0)
+    loss = _demo_loss(0.4)
+    td = _batch(8)
+    td["expert_action"] = torch.rand(8, 1) * 2 - 1
+    td["demo"] = torch.tensor([True, False] * 4).reshape(8, 1)
+    terms = loss.actor_terms(td)
+    # by hand: Q1 of the actor's action and of the demonstrated one, the filter, the scale
+    with torch.no_grad():
+        pi = loss.actor_network(td.select("pixels"))["action"]
+        q_pi = loss._q(td.select("pixels").set("action", pi), loss.qvalue_network_params)[:, 0]
+        q_demo = loss._q(
+            td.select("pixels", "expert_action").rename_key_("expert_action", "action"),
+            loss.qvalue_network_params,
+        )[:, 0]
+    keep = td["demo"][:, 0] & (q_demo > q_pi)
+    err = (pi - td["expert_action"]).pow(2)[:, 0]
+    want = 0.4 * q_pi.abs().mean() * (err * keep).mean()
+    torch.testing.assert_close(terms["loss_demo"], want)
+    assert terms["demo_filtered"].item() == pytest.approx(float(keep.float().mean()))
+    # the term trains the actor only: the critic's weights get no gradient from it
+    if keep.any():
+        actor_p = [p for p in loss.actor_network_params.values(True, True) if p.requires_grad]
+        assert any(
+            g is not None and g.abs().sum() > 0
+            for g in torch.autograd.grad(
+                terms["loss_demo"], actor_p, retain_graph=True, allow_unused=True
+            )
+        )
+        critic_p = [p for p in loss.qvalue_network_params.values(True, True) if p.requires_grad]
+        assert all(
+            g is None for g in torch.autograd.grad(terms["loss_demo"], critic_p, allow_unused=True)
+        )
+    # no demonstration in the sample, or the term off: zero
+    td["demo"] = torch.zeros(8, 1, dtype=torch.bool)
+    assert loss.actor_terms(td)["loss_demo"].item() == 0.0
+    off = _demo_loss(0.0).actor_terms(td)["loss_demo"]
+    assert off.item() == 0.0 and not off.requires_grad
+    with pytest.raises(ValueError, match="demo_bc"):
+        _demo_loss(-1.0)

@@ -18,9 +18,11 @@ def test_warmup_replaces_action_then_passes_through():
     w = ExpertWarmup(frames=10, sigma=0.1)
     out = w(_td())
     assert (out["action"] - 0.5).abs().mean() < 0.15 and (out["action"] <= 1).all()
+    assert out["demo"].shape == (64, 1) and out["demo"].all()
     w.step(10)
     assert not w.active
-    assert (w(_td())["action"] == -1.0).all()
+    out = w(_td())
+    assert (out["action"] == -1.0).all() and not out["demo"].any()
 
 
 def test_warmup_counter_survives_state_dict():

@@ -1,8 +1,9 @@
 from __future__ import annotations
 
+import pytest
 import torch
 
-from aegis.models import AttentionPolicy, PPOActorNet, QValueNet, grid_shape
+from aegis.models import AttentionPolicy, PPOPolicyHead, PPOTrunk, QValueNet, grid_shape
 
 
 def test_shapes_and_ranges():
@@ -16,8 +17,9 @@ def test_shapes_and_ranges():
 
 def test_multi_camera_grid_spans_cameras():
     assert grid_shape(45, 80, 3) == (7, 56)
-    p = PPOActorNet(hidden=32, n_cameras=3)
-    _loc, scale, _ttc, att = p(torch.randint(0, 28, (2, 9, 45, 80), dtype=torch.uint8))
+    trunk = PPOTrunk(n_cameras=3)
+    feat, att = trunk(torch.randint(0, 28, (2, 9, 45, 80), dtype=torch.uint8))
+    _loc, scale, _ttc = PPOPolicyHead(trunk.out_features, hidden=32)(feat)
     assert att.shape == (2, 7, 56) and (scale > 0).all()
 
 
@@ -66,3 +68,26 @@ def test_twin_critic_shape_and_independent_heads():
     q = TwinQValueNet(hidden=32)
     out = q(torch.randint(0, 28, (4, 3, 45, 80), dtype=torch.uint8), torch.rand(4, 1))
     assert out.shape == (4, 2) and not torch.allclose(out[:, 0], out[:, 1])
+
+
+@pytest.mark.parametrize("cameras", [1, 3])
+def test_token_cells_sit_on_the_tokens_receptive_fields(cameras):
+    from aegis.models.policy import AttentionEncoder, token_cells
+
+    torch.manual_seed(0)
+    enc = AttentionEncoder(frames=1, n_cameras=cameras)
+    gh, gw = enc.grid
+    x = torch.rand(32, 1, 45, 80 * cameras, requires_grad=True)
+    feat = enc.conv(x)
+    for i, j in [(0, 0), (gh - 1, gw - 1), (3, gw // 2)]:
+        (g,) = torch.autograd.grad(feat[:, :, i, j].sum(), x, retain_graph=True)
+        # the token's receptive field: the input pixels it can depend on, centred on 4i + 9
+        rows = g.abs().sum((0, 1, 3)).nonzero()[:, 0]
+        cols = g.abs().sum((0, 1, 2)).nonzero()[:, 0]
+        assert (int(rows.min()) + int(rows.max())) / 2 == 4 * i + 9
+        assert (int(cols.min()) + int(cols.max())) / 2 == 4 * j + 9
+        # a map that is one hot pixel at that centre, at the attention network's 72×128 scale
+        m = torch.zeros(1, 1, 72, 128 * cameras)
+        m[0, 0, round((4 * i + 9.5) * 1.6 - 0.5), round((4 * j + 9.5) * 1.6 - 0.5)] = 1.0
+        cells = token_cells(m, (gh, gw))[0, 0]
+        assert cells.shape == (gh, gw) and int(cells.argmax()) == i * gw + j

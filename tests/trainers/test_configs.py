@@ -188,3 +188,14 @@ def test_cam_is_refused_with_one_line(capsys):
         parse_cli("td3", ["--scenario", "left_turn", "--method", "cam"], "test")
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "'cam' (CAM-guided) is not implemented yet" in err and "aegis" in err
+
+
+def test_ppo_policy_and_value_share_one_trunk():
+    cfg = load_config("ppo", scenario="dos1")
+    actor, critic = make_ppo_modules(cfg, SPEC)
+    assert actor.module[0] is critic.module[0]  # the same TensorDictModule (the trunk)
+    loss = make_ppo_loss(cfg, actor, critic)
+    n_trunk = sum(p.numel() for p in actor.module[0].parameters())
+    n_loss = sum(p.numel() for p in loss.parameters())
+    n_sep = sum(p.numel() for p in actor.parameters()) + sum(p.numel() for p in critic.parameters())
+    assert n_loss < n_sep - n_trunk / 2  # optimised once, not twice

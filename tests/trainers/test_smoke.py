@@ -21,7 +21,14 @@ FAST = [
     "--eval.test_episodes=1",
     "--threads=1",
 ]
-TD3_FAST = [*FAST, "--replay_buffer.batch_size=4"]
+# the shipped TD3 recipe clones the scripted driver first: a few updates of it here
+BC_UPDATES = 5
+TD3_FAST = [
+    *FAST,
+    "--replay_buffer.batch_size=4",
+    f"--bc.updates={BC_UPDATES}",
+    f"--bc.critic_updates={BC_UPDATES}",
+]
 
 
 ENV = {**os.environ, "RL_WARNINGS": "False", "WANDB_MODE": "disabled"}
@@ -47,8 +54,6 @@ def test_td3_entry_point(tmp_path, method):
             "left_turn",
             "--method",
             method,
-            "--bc.updates=5",
-            "--bc.critic_updates=5",
             "--total-frames",
             "200",
             "--run-dir",
@@ -62,11 +67,13 @@ def test_td3_entry_point(tmp_path, method):
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
     assert ck["frames"] == 200 and ck["updates"] > 0
+    # the actor was fitted to the scripted driver before TD3 started (every method), and
+    # the guidance window counts actor updates only (not the critic-only ones after cloning)
+    assert ck["bc_done"]
+    assert (run / "metrics" / "scalars" / "losses" / "bc_mse.csv").exists()
     if method == "random":
-        assert int(ck["loss"]["guidance.updates"]) == ck["updates"]
-    else:  # the actor was fitted to the scripted driver before TD3 started
-        assert ck["bc_done"]
-        assert (run / "metrics" / "scalars" / "losses" / "bc_mse.csv").exists()
+        assert int(ck["loss"]["guidance.updates"]) == ck["updates"] - BC_UPDATES
+        assert (run / "metrics" / "scalars" / "losses" / "loss_demo.csv").exists()
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     assert cfg["method"] == method and cfg["env"]["scenario"] == "left_turn"
     assert (run / "git.txt").read_text().strip()
@@ -156,7 +163,7 @@ def test_killed_run_resumes(tmp_path):
     done = _ckpt(run)
     assert done["frames"] == 400
     assert done["updates"] > killed["updates"]
-    assert int(done["loss"]["guidance.updates"]) == done["updates"]
+    assert int(done["loss"]["guidance.updates"]) == done["updates"] - BC_UPDATES
     assert done["episodes"] >= killed["episodes"]
 
 
@@ -189,6 +196,6 @@ def test_td3_aegis_with_shipped_attention(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
-    assert int(ck["loss"]["guidance.updates"]) == ck["updates"] >= 10
+    assert int(ck["loss"]["guidance.updates"]) == ck["updates"] - BC_UPDATES >= 10
     assert (run / "metrics" / "scalars" / "losses" / "action_saturated.csv").exists()
     assert "attention targets switched off" in r.stderr

@@ -27,9 +27,8 @@ class _Loss:
         q = self.w.detach()
         return (self.w - 2.0) ** 2, {"pred_value": q, "target_value": q}
 
-    def actor_terms(self, sample):
-        z = torch.zeros(())
-        return {"loss_actor": self.w**2, "loss_attention": z, "loss_ttc": z}
+    def actor_loss(self, sample):
+        return self.w**2, {"loss_actor": self.w.detach() ** 2}
 
 
 class _Replay:

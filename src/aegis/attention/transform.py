@@ -1,10 +1,12 @@
 """``HumanAttention``: the frozen attention U-Net as a TorchRL transform.
 
 Reads the 72×128 attention frames (``attention_pixels``, one per camera) and writes
-``human_attention`` on a configurable grid (the policy's token grid by default), batched and
-without gradients. Multi-camera rigs are predicted per camera and placed side by side, as the
-policy does. Switched off (``enabled = False``) it writes zeros, costs nothing, and tells the
-env to stop rendering the 72×128 frames.
+``human_attention`` on the policy's token grid — each token's value is the map averaged over
+the 4×4-pixel cell of the 45×80 frame that token is centred on (``token_cells``; area-pooling
+the whole map instead shifted the edge tokens by up to 9 px) — batched and without
+gradients. Multi-camera rigs are predicted per camera and placed side by side, as the policy
+does. Switched off (``enabled = False``) it writes zeros, costs nothing, and tells the env to
+stop rendering the 72×128 frames.
 """
 
 from __future__ import annotations
@@ -12,17 +14,17 @@ from __future__ import annotations
 import time
 
 import torch
-import torch.nn.functional as F
 
 from aegis.attention.model_io import load_human_attention
 from aegis.envs.transforms import AttentionMapTransform
+from aegis.models.policy import token_cells
 
 
 class HumanAttention(AttentionMapTransform):
     """Attach learned human attention maps.
 
     Args:
-        grid: output map size ``(h, w)`` (area-averaged from 72×(128·n_cameras)).
+        grid: the policy's token grid ``(h, w)`` (:func:`aegis.models.policy.token_cells`).
         weights: weights file (default: the shipped weights).
         in_key: the 72×128 frames ``(..., n_cameras, 72, 128)``.
         out_key: output key.
@@ -62,6 +64,6 @@ class HumanAttention(AttentionMapTransform):
         x = frames.reshape(-1, h, w)
         maps = self.net(x).reshape(-1, n, h, w)
         maps = maps.permute(0, 2, 1, 3).reshape(-1, 1, h, n * w)  # cameras side by side
-        out = F.adaptive_avg_pool2d(maps, self.grid)[:, 0]
+        out = token_cells(maps, self.grid)[:, 0]
         self.seconds += time.perf_counter() - t0
         return out.reshape(*lead, *self.grid)

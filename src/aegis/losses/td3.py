@@ -36,6 +36,13 @@ class GuidedTD3Loss(TD3Loss):
         preact_l2: weight of ``loss_preact = mean(action_preact²)`` on the actor — keeps its
             tanh out of saturation (a saturated tanh passes no critic gradient, so an actor
             pushed to full brake by Adam's sign-like steps never comes back); 0 = off.
+        demo_bc: weight of ``loss_demo``, behaviour cloning on the demonstrations in the
+            sample (``demo`` True; label ``expert_action``) where the critic rates the
+            demonstrated action above the actor's (the Q-filter of Nair et al. 2018,
+            "Overcoming exploration in RL with demonstrations"). Scaled by the batch's
+            mean |Q| as in TD3+BC (Fujimoto & Gu 2021), so the weight is free of the reward
+            scale: ``demo_bc · mean|Q| · Σ_demo,filtered (π(s) − a_demo)² / B``; 0 = off.
+        demo_q_filter: apply the Q-filter (else every demonstration in the sample counts).
         **kwargs: :class:`TD3Loss` keyword arguments.
     """
 
@@ -48,10 +55,14 @@ class GuidedTD3Loss(TD3Loss):
         ttc: TTCLoss | None,
         twin_heads: bool = False,
         preact_l2: float = 0.0,
+        demo_bc: float = 0.0,
+        demo_q_filter: bool = True,
         **kwargs,
     ) -> None:
         if preact_l2 < 0:
             raise ValueError(f"preact_l2 must be >= 0, got {preact_l2!r}")
+        if demo_bc < 0:
+            raise ValueError(f"demo_bc must be >= 0, got {demo_bc!r}")
         if twin_heads:
             if kwargs.setdefault("num_qvalue_nets", 1) != 1:
                 raise ValueError(
@@ -60,6 +71,8 @@ class GuidedTD3Loss(TD3Loss):
         super().__init__(actor_network, qvalue_network, **kwargs)
         self.twin_heads = twin_heads
         self.preact_l2 = float(preact_l2)
+        self.demo_bc = float(demo_bc)
+        self.demo_q_filter = bool(demo_q_filter)
         self.guidance = guidance
         self.ttc = ttc
 
@@ -107,7 +120,8 @@ class GuidedTD3Loss(TD3Loss):
         )
 
     def actor_terms(self, tensordict: TensorDictBase) -> TensorDict:
-        """``loss_actor``, ``loss_attention``, ``loss_ttc`` (+ detached diagnostics)."""
+        """``loss_actor``, ``loss_demo``, ``loss_attention``, ``loss_ttc`` (+ detached
+        diagnostics); the actor's objective is their sum (:meth:`actor_loss`)."""
         keys = list(self.actor_network.in_keys)
         extra = []
         if self.guidance is not None and self.guidance.active:
@@ -118,7 +132,12 @@ class GuidedTD3Loss(TD3Loss):
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td = self.actor_network(td)
         # TD3's actor maximises Q1 only: run just the first critic (or head) on π(s)
-        q1 = self._q(td, self._cached_detach_qvalue_network_params)[..., 0]
+        demo = self._demo_batch(tensordict)
+        if demo is None:
+            q1 = self._q(td, self._cached_detach_qvalue_network_params)[..., 0]
+        else:  # Q1 of π(s) and of the demonstrated action in one critic pass
+            both = torch.cat([td.select(*self.qvalue_network.in_keys), demo])
+            q1, q_demo = self._q(both, self._cached_detach_qvalue_network_params)[..., 0].chunk(2)
         loss_actor = self._reduce_loss(
             -q1, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict)
         )
@@ -130,6 +149,10 @@ class GuidedTD3Loss(TD3Loss):
             out["loss_actor"] = loss_actor
         if pre is not None:
             out["action_saturated"] = (pre.detach().abs() > 3.0).float().mean()
+        if demo is not None:
+            out.update(self._demo_terms(tensordict, td, q1, q_demo))
+        else:
+            out.update(loss_demo=zero.clone())
         if self.guidance is not None:
             out.update(self.guidance(td).to_dict())
         else:
@@ -140,10 +163,30 @@ class GuidedTD3Loss(TD3Loss):
             out.update(loss_ttc=zero.clone(), mse_ttc=zero.clone())
         return TensorDict(out, [])
 
+    def _demo_batch(self, tensordict: TensorDictBase) -> TensorDictBase | None:
+        """The sample with the demonstrated actions, or None (term off or no demo flag)."""
+        if self.demo_bc == 0 or "demo" not in tensordict.keys():
+            return None
+        demo = tensordict.select(*self.qvalue_network.in_keys).clone(False)
+        demo.set(self.tensor_keys.action, tensordict.get("expert_action"))
+        return demo
+
+    def _demo_terms(self, tensordict, td, q1, q_demo) -> dict[str, torch.Tensor]:
+        keep = tensordict.get("demo").reshape(q1.shape)
+        if self.demo_q_filter:
+            keep = keep & (q_demo.detach() > q1.detach())
+        err = (td.get(self.tensor_keys.action) - tensordict.get("expert_action")).pow(2).sum(-1)
+        scale = q1.detach().abs().mean()
+        return {
+            "loss_demo": self.demo_bc * scale * (err * keep).mean(),
+            "demo_filtered": keep.float().mean().detach(),
+            "demo_mse": (err * keep).sum().detach() / keep.sum().clamp_min(1),
+        }
+
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        """The actor's whole objective ``L_π + α·L_kl + β·L_mse`` and detached parts."""
+        """The actor's whole objective ``L_π + L_demo + α·L_kl + β·L_mse`` and detached parts."""
         t = self.actor_terms(tensordict)
-        total = t["loss_actor"] + t["loss_attention"] + t["loss_ttc"]
+        total = sum(v for k, v in t.items() if k.startswith("loss_"))
         return total, {k: v.detach() for k, v in t.items()}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -5,19 +5,21 @@ from __future__ import annotations
 from aegis.models.policy import (
     AttentionEncoder,
     AttentionPolicy,
-    PPOActorNet,
+    PPOPolicyHead,
+    PPOTrunk,
     QValueNet,
     TwinQValueNet,
-    ValueNet,
     grid_shape,
+    mlp,
 )
 
 __all__ = [
     "AttentionEncoder",
     "AttentionPolicy",
-    "PPOActorNet",
+    "PPOPolicyHead",
+    "PPOTrunk",
     "QValueNet",
     "TwinQValueNet",
-    "ValueNet",
     "grid_shape",
+    "mlp",
 ]

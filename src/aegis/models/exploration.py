@@ -7,7 +7,9 @@ the critic learns that standing still is the best the world offers. :class:`Expe
 replaces the action by the scenario's scripted driver (``expert_action``, emitted by
 ``AegisEnv(expert=True)``) plus Gaussian noise for the first ``frames`` environment frames,
 then passes the policy's own (noisy) action through untouched — the DDPGfD / "TD3 from
-demonstrations" recipe. Its frame counter is module state, so ``--resume`` continues it.
+demonstrations" recipe. It marks each transition ``demo`` (True while warming up), so a
+loss can tell the demonstrations from the policy's own data. Its frame counter is module
+state, so ``--resume`` continues it.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ class ExpertWarmup(TensorDictModuleBase):
         sigma: noise std of the warm-up actions [action units].
         expert_key: key of the scripted driver's action.
         action_key: key of the action to overwrite.
+        demo_key: key of the written flag: True where the action is a demonstration.
     """
 
     def __init__(
@@ -34,6 +37,7 @@ class ExpertWarmup(TensorDictModuleBase):
         sigma: float = 0.5,
         expert_key: str = "expert_action",
         action_key: str = "action",
+        demo_key: str = "demo",
     ) -> None:
         super().__init__()
         if frames < 0:
@@ -41,8 +45,8 @@ class ExpertWarmup(TensorDictModuleBase):
         if sigma < 0:
             raise ValueError(f"sigma must be >= 0, got {sigma!r}")
         self.in_keys = [expert_key, action_key]
-        self.out_keys = [action_key]
-        self.expert_key, self.action_key = expert_key, action_key
+        self.out_keys = [action_key, demo_key]
+        self.expert_key, self.action_key, self.demo_key = expert_key, action_key, demo_key
         self.frames, self.sigma = int(frames), float(sigma)
         self.register_buffer("seen", torch.zeros((), dtype=torch.long))
 
@@ -55,6 +59,9 @@ class ExpertWarmup(TensorDictModuleBase):
         self.seen += int(frames)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(self.action_key)
+        flag = torch.full((*action.shape[:-1], 1), self.active, device=action.device)
+        tensordict.set(self.demo_key, flag)
         if not self.active:
             return tensordict
         expert = tensordict.get(self.expert_key, None)

@@ -33,6 +33,26 @@ def grid_shape(height: int = 45, width: int = 80, n_cameras: int = 1) -> tuple[i
     return h, w
 
 
+# token (i, j) of the unpadded k6/pool2/k6/pool2 CNN is centred on pixel (4i + 9, 4j + 9) of
+# its input and tokens tile it in 4-pixel steps: token cells [4i + 7, 4i + 11) × [4j + 7, 4j + 11)
+TOKEN_STRIDE, TOKEN_OFFSET = 4, 7
+
+
+def token_cells(maps: torch.Tensor, grid: tuple[int, int], height: int = 45) -> torch.Tensor:
+    """Average maps ``(B, 1, H', W')`` of a ``height``-row encoder input over each token's
+    cell: the maps are resampled to the encoder's pixel grid (``height`` × ``height·W'/H'``),
+    cropped to the tokens' cells and 4×4-averaged → ``(B, 1, *grid)``. Map mass outside every
+    token's cell (the outer 7 px) is dropped."""
+    h, w = height, round(height * maps.shape[-1] / maps.shape[-2])
+    gh, gw = grid
+    r0, c0 = TOKEN_OFFSET, TOKEN_OFFSET
+    if r0 + TOKEN_STRIDE * gh > h or c0 + TOKEN_STRIDE * gw > w:
+        raise ValueError(f"grid {grid!r} does not fit an encoder input of {h}×{w} px")
+    x = torch.nn.functional.interpolate(maps, size=(h, w), mode="area")
+    x = x[..., r0 : r0 + TOKEN_STRIDE * gh, c0 : c0 + TOKEN_STRIDE * gw]
+    return torch.nn.functional.avg_pool2d(x, TOKEN_STRIDE)
+
+
 def _side_by_side(pixels: torch.Tensor, frames: int, n_cameras: int) -> torch.Tensor:
     """``(B, frames·n_cameras, H, W)`` class ids → ``(B, frames, H, n_cameras·W)`` floats."""
     lead = pixels.shape[:-3]
@@ -105,13 +125,14 @@ class AttentionEncoder(nn.Module):
         qkv = self.qkv(tokens).unflatten(-1, (3, self.d))  # (B, n, 3, d)
         qkv = nn.functional.layer_norm(qkv, (self.d,)) * self.norm_weight + self.norm_bias
         q, k, v = qkv.unbind(-2)
-        m = torch.softmax(q @ k.transpose(1, 2) / math.sqrt(self.d), dim=-1)  # (B, n, n)
+        # scale the (n, d) queries, not the (n, n) scores: the same product, n/d times fewer divides
+        m = torch.softmax((q / math.sqrt(self.d)) @ k.transpose(1, 2), dim=-1)  # (B, n, n)
         e = m @ v  # (B, n, d)
         att = m.mean(dim=1).reshape(-1, *self.grid)  # average over queries
         return e.flatten(1), att, lead
 
 
-def _mlp(i: int, hidden: int, o: int) -> nn.Sequential:
+def mlp(i: int, hidden: int, o: int) -> nn.Sequential:
     return nn.Sequential(
         nn.Linear(i, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, o)
     )
@@ -131,8 +152,8 @@ class AttentionPolicy(nn.Module):
         super().__init__()
         self.encoder = AttentionEncoder(**encoder)
         n = self.encoder.out_features
-        self.action_head = _mlp(n, hidden, 1)
-        self.ttc_head = _mlp(n, hidden // 2, 1)
+        self.action_head = mlp(n, hidden, 1)
+        self.ttc_head = mlp(n, hidden // 2, 1)
 
     def forward(self, pixels: torch.Tensor):
         e, att, lead = self.encoder(pixels)
@@ -146,76 +167,83 @@ class AttentionPolicy(nn.Module):
         )
 
 
-class PPOActorNet(nn.Module):
-    """PPO actor: ``pixels`` → ``(loc, scale, ttc_pred, machine_attention)`` for a TanhNormal
-    (TorchRL's PPO machinery may ``vmap`` it, so the encoder keeps contiguous memory)."""
+class PPOTrunk(nn.Module):
+    """PPO's shared observation trunk: ``pixels`` → ``(features, machine_attention)``.
 
-    def __init__(self, *, hidden: int = 256, min_scale: float = 1e-3, **encoder) -> None:
+    The policy and the value head read the same features (Stable-Baselines3's and TorchRL's
+    Atari PPO default, ``ActorValueOperator``): one encoder pass per minibatch instead of
+    two. TorchRL's GAE may ``vmap`` it, so the encoder keeps contiguous memory."""
+
+    def __init__(self, **encoder) -> None:
         super().__init__()
         self.encoder = AttentionEncoder(**{**encoder, "channels_last": False})
-        n = self.encoder.out_features
-        self.head = _mlp(n, hidden, 2)
-        self.ttc_head = _mlp(n, hidden // 2, 1)
-        self.min_scale = min_scale
+        self.out_features = self.encoder.out_features
 
     def forward(self, pixels: torch.Tensor):
         e, att, lead = self.encoder(pixels)
-        loc, raw = self.head(e).chunk(2, dim=-1)
+        return e.reshape(*lead, -1), att.reshape(*lead, *att.shape[1:])
+
+
+class PPOPolicyHead(nn.Module):
+    """``features`` → ``(loc, scale, ttc_pred)`` for a TanhNormal policy."""
+
+    def __init__(self, features: int, *, hidden: int = 256, min_scale: float = 1e-3) -> None:
+        super().__init__()
+        self.head = mlp(features, hidden, 2)
+        self.ttc_head = mlp(features, hidden // 2, 1)
+        self.min_scale = min_scale
+
+    def forward(self, features: torch.Tensor):
+        loc, raw = self.head(features).chunk(2, dim=-1)
         scale = nn.functional.softplus(raw) + self.min_scale
-        ttc = TTC_RANGE * torch.sigmoid(self.ttc_head(e))
-        return (
-            loc.reshape(*lead, 1),
-            scale.reshape(*lead, 1),
-            ttc.reshape(*lead, 1),
-            att.reshape(*lead, *att.shape[1:]),
-        )
+        return loc, scale, TTC_RANGE * torch.sigmoid(self.ttc_head(features))
+
+
+def _trunk(i: int, features: int) -> nn.Sequential:
+    """Encoder output → ``features`` (Linear, LayerNorm, tanh): the DrQ-v2 critic trunk."""
+    return nn.Sequential(nn.Linear(i, features), nn.LayerNorm(features), nn.Tanh())
 
 
 class QValueNet(nn.Module):
     """Critic ``Q(pixels, action)`` with the same encoder style (one per TD3 twin; TorchRL
-    runs the twins under ``vmap``, so the encoder keeps the default memory format)."""
+    runs the twins under ``vmap``, so the encoder keeps the default memory format).
 
-    def __init__(self, *, hidden: int = 256, **encoder) -> None:
+    The encoder's ~1,300 features pass a trunk to ``features`` values in [−1, 1] before the
+    action joins them (DrQ-v2, Yarats et al. 2021): concatenated straight to the encoder
+    output, the one action value was 1 input in 1,345 and the critic came out flat in the
+    action (Q(s, −1) ≈ Q(s, +1)); the actor's gradient was then noise that Adam's
+    scale-free steps turned into a march to one end of the action range.
+    """
+
+    def __init__(self, *, hidden: int = 256, features: int = 50, **encoder) -> None:
         super().__init__()
         self.encoder = AttentionEncoder(**{**encoder, "channels_last": False})
-        self.head = _mlp(self.encoder.out_features + 1, hidden, 1)
+        self.trunk = _trunk(self.encoder.out_features, features)
+        self.head = mlp(features + 1, hidden, 1)
 
     def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         e, _, lead = self.encoder(pixels)
-        q = self.head(torch.cat([e, action.reshape(-1, 1)], dim=-1))
+        q = self.head(torch.cat([self.trunk(e), action.reshape(-1, 1)], dim=-1))
         return q.reshape(*lead, 1)
 
 
 class TwinQValueNet(nn.Module):
-    """Twin critic ``(Q1, Q2)(pixels, action)`` sharing one encoder (the authors' critic).
+    """Twin critic ``(Q1, Q2)(pixels, action)`` sharing one encoder and trunk (the authors'
+    critic shares the encoder; the trunk is :class:`QValueNet`'s).
 
     Returns ``(..., 2)``: one column per head. Half the encoder work of two
     :class:`QValueNet` (the critic's 6×6 convolutions dominate a TD3 update); use it with
     ``GuidedTD3Loss(twin_heads=True)``.
     """
 
-    def __init__(self, *, hidden: int = 256, **encoder) -> None:
+    def __init__(self, *, hidden: int = 256, features: int = 50, **encoder) -> None:
         super().__init__()
         self.encoder = AttentionEncoder(**encoder)
-        n = self.encoder.out_features + 1
-        self.heads = nn.ModuleList([_mlp(n, hidden, 1), _mlp(n, hidden, 1)])
+        self.trunk = _trunk(self.encoder.out_features, features)
+        self.heads = nn.ModuleList([mlp(features + 1, hidden, 1) for _ in range(2)])
 
     def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         e, _, lead = self.encoder(pixels)
-        x = torch.cat([e, action.reshape(-1, 1)], dim=-1)
+        x = torch.cat([self.trunk(e), action.reshape(-1, 1)], dim=-1)
         q = torch.cat([h(x) for h in self.heads], dim=-1)
         return q.reshape(*lead, 2)
-
-
-class ValueNet(nn.Module):
-    """State value ``V(pixels)`` for PPO (TorchRL's GAE runs it under ``vmap``: contiguous
-    memory)."""
-
-    def __init__(self, *, hidden: int = 256, **encoder) -> None:
-        super().__init__()
-        self.encoder = AttentionEncoder(**{**encoder, "channels_last": False})
-        self.head = _mlp(self.encoder.out_features, hidden, 1)
-
-    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
-        e, _, lead = self.encoder(pixels)
-        return self.head(e).reshape(*lead, 1)

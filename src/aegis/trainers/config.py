@@ -65,7 +65,14 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     # --method bc: the actor is first fitted (MSE) to the scripted driver's actions on the
     # warm-up frames, the critic then fitted to it (critic_updates, counted as updates), and
     # TD3 fine-tunes both (paper's BC baseline)
-    "bc": {"updates": 3_000, "lr": 1e-3, "batch_size": 64, "critic_updates": 2_000},
+    # bc.pretrain: the same for every method (the actor starts from the cloned policy)
+    "bc": {
+        "pretrain": False,
+        "updates": 3_000,
+        "lr": 1e-3,
+        "batch_size": 64,
+        "critic_updates": 2_000,
+    },
     "loss": {
         "alpha": 0.05,
         "beta": 0.1,
@@ -77,6 +84,11 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "policy_delay": 1,
         "n_steps": 3,  # n-step TD targets (TorchRL MultiStep); 1 = the paper's TD(0)
         "preact_l2": 1e-3,  # actor penalty on the pre-tanh action (anti-saturation); 0 = off
+        # Q-filtered behaviour cloning on the warm-up demonstrations (GuidedTD3Loss); 0 = off
+        "demo_bc": 0.0,
+        "demo_q_filter": True,
+        # potential-based progress shaping of the learning reward [reward / m]; 0 = off
+        "progress_shaping": 0.0,
     },
 }
 

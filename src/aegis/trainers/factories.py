@@ -6,14 +6,28 @@ from typing import Any
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.envs import CatFrames, Compose, EnvBase, TransformedEnv
-from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.envs import CatFrames, Compose, EnvBase, StepCounter, TransformedEnv
+from torchrl.modules import (
+    ActorValueOperator,
+    AdditiveGaussianModule,
+    ProbabilisticActor,
+    TanhNormal,
+    ValueOperator,
+)
 
 from aegis.envs.torchrl_env import AegisEnv
 from aegis.losses import AttentionGuidanceLoss, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
-from aegis.models import AttentionPolicy, PPOActorNet, QValueNet, TwinQValueNet, ValueNet
+from aegis.models import (
+    AttentionPolicy,
+    PPOPolicyHead,
+    PPOTrunk,
+    QValueNet,
+    TwinQValueNet,
+    mlp,
+)
 from aegis.models.exploration import ExpertWarmup
 from aegis.models.policy import grid_shape
+from aegis.trainers.replay import FrameStackReplay
 
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
 ACTOR_OUT = ["action", "ttc_pred", "machine_attention", "action_preact"]
@@ -26,7 +40,8 @@ def n_cameras(scenario: str) -> int:
 def make_env(
     cfg: dict[str, Any], *, town: str | None = None, case=None, fixed_action: float | None = None
 ) -> EnvBase:
-    """The TorchRL env with frame stacking (``CatFrames``) on ``pixels``."""
+    """The TorchRL env with frame stacking (``CatFrames``) on ``pixels`` and the episode's
+    decision count (``StepCounter``: ``step_count``, which the replay buffer stacks by)."""
     e = cfg["env"]
     base = AegisEnv(
         e["scenario"],
@@ -42,6 +57,7 @@ def make_env(
         base,
         Compose(
             CatFrames(N=e["frames"], dim=-3, in_keys=["pixels"], out_keys=["pixels"]),
+            StepCounter(),
         ),
     )
 
@@ -123,28 +139,36 @@ def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3L
         policy_noise=cfg["loss"]["policy_noise"],
         noise_clip=cfg["loss"]["noise_clip"],
         preact_l2=cfg["loss"].get("preact_l2", 0.0),
+        # the BC baseline is the paper's: cloned, then plain TD3 (no demonstration term)
+        demo_bc=0.0 if cfg["method"] == "bc" else cfg["loss"].get("demo_bc", 0.0),
+        demo_q_filter=cfg["loss"].get("demo_q_filter", True),
     )
     loss.make_value_estimator(gamma=cfg["loss"]["gamma"])
     return loss
 
 
 def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticActor, ValueOperator]:
+    """Policy and value operators sharing one trunk (``ActorValueOperator``): the trunk
+    writes ``features`` and ``machine_attention``, the heads read ``features``."""
     enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
-    module = TensorDictModule(
-        PPOActorNet(hidden=hidden, **enc),
-        in_keys=["pixels"],
-        out_keys=["loc", "scale", "ttc_pred", "machine_attention"],
+    trunk = PPOTrunk(**enc)
+    common = TensorDictModule(trunk, in_keys=["pixels"], out_keys=["features", "machine_attention"])
+    head = TensorDictModule(
+        PPOPolicyHead(trunk.out_features, hidden=hidden),
+        in_keys=["features"],
+        out_keys=["loc", "scale", "ttc_pred"],
     )
-    actor = ProbabilisticActor(
-        module,
+    policy = ProbabilisticActor(
+        head,
         in_keys=["loc", "scale"],
         spec=action_spec,
         distribution_class=TanhNormal,
         distribution_kwargs={"low": -1.0, "high": 1.0},
         return_log_prob=True,
     )
-    critic = ValueOperator(ValueNet(hidden=hidden, **enc), in_keys=["pixels"])
-    return actor, critic
+    value = ValueOperator(mlp(trunk.out_features, hidden, 1), in_keys=["features"])
+    both = ActorValueOperator(common, policy, value)
+    return both.get_policy_operator(), both.get_value_operator()
 
 
 def make_ppo_loss(cfg: dict[str, Any], actor, critic) -> GuidedPPOLoss:
@@ -166,6 +190,26 @@ def make_ppo_loss(cfg: dict[str, Any], actor, critic) -> GuidedPPOLoss:
 
 def machine_grid(cfg: dict[str, Any]) -> tuple[int, int]:
     return grid_shape(45, 80, n_cameras(cfg["env"]["scenario"]))
+
+
+def make_replay(cfg: dict[str, Any]) -> FrameStackReplay:
+    """Uniform replay storing each camera frame once (stacks rebuilt at sample time); the
+    72×128 attention frames are not stored: their map was computed at collection. A run
+    shorter than the buffer gets a buffer of its length (nothing is ever evicted either way;
+    TorchRL dumps the whole allocated storage at each checkpoint)."""
+    r = cfg["replay_buffer"]
+    return FrameStackReplay(
+        size=min(r["size"], cfg["total_frames"]),
+        batch_size=r["batch_size"],
+        frames=cfg["env"]["frames"],
+        cameras=n_cameras(cfg["env"]["scenario"]),
+        exclude=(
+            "attention_pixels",
+            ("next", "attention_pixels"),
+            ("next", "human_attention"),
+            ("next", "expert_action"),
+        ),
+    )
 
 
 def set_torch_threads(n: int) -> None:

@@ -18,7 +18,6 @@ from typing import Any
 
 import torch
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
@@ -35,6 +34,7 @@ from aegis.trainers.common import (
 from aegis.trainers.factories import (
     expert_warmup,
     make_env,
+    make_replay,
     make_td3_loss,
     make_td3_modules,
     set_torch_threads,
@@ -51,6 +51,7 @@ from aegis.trainers.loop import (
     timed_eval,
 )
 from aegis.trainers.multistep import MultiStepReturns
+from aegis.trainers.shaping import shape_progress
 
 log = logging.getLogger(__name__)
 
@@ -81,12 +82,11 @@ def _update(
         lq.backward()
         opt_c.step()
         if train_actor and updates % policy_delay == 0:
-            terms = loss.actor_terms(sample)
-            la = terms["loss_actor"] + terms["loss_attention"] + terms["loss_ttc"]
+            la, terms = loss.actor_loss(sample)
             opt_a.zero_grad(set_to_none=True)
             la.backward()
             opt_a.step()
-            metrics.update({f"losses/{k}": float(v.detach()) for k, v in terms.items()})
+            metrics.update({f"losses/{k}": float(v) for k, v in terms.items()})
             if loss.guidance is not None:
                 # the guidance window counts the updates the KL term acts on: actor updates
                 loss.guidance.step()
@@ -122,9 +122,11 @@ def bc_pretrain(
 
 def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     """Run (or continue) one TD3 training run; returns a summary of the final evaluation."""
-    if cfg["method"] == "bc" and not expert_warmup(cfg):
+    pretrain = cfg["method"] == "bc" or cfg["bc"]["pretrain"]
+    if pretrain and not expert_warmup(cfg):
         raise ValueError(
-            "--method bc learns from the scripted driver's warm-up frames: it needs "
+            "behaviour cloning (--method bc, bc.pretrain) learns from the scripted driver's "
+            "warm-up frames: it needs "
             f"collector.warmup=expert and init_random_frames > 0, got {cfg['collector']!r}"
         )
     set_torch_threads(cfg["threads"])
@@ -142,10 +144,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     opt_c = torch.optim.Adam(_params(loss.qvalue_network_params), lr=o["lr_critic"], fused=True)
     sch_a = torch.optim.lr_scheduler.ExponentialLR(opt_a, gamma=o["lr_decay"])
     sch_c = torch.optim.lr_scheduler.ExponentialLR(opt_c, gamma=o["lr_decay"])
-    rb = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(cfg["replay_buffer"]["size"]),
-        batch_size=cfg["replay_buffer"]["batch_size"],
-    )
+    rb = make_replay(cfg)
     stats = EpisodeStats()
     best = BestActor(run)
     lc = cfg["loss"]
@@ -153,7 +152,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         MultiStepReturns(gamma=lc["gamma"], n_steps=lc["n_steps"]) if lc["n_steps"] > 1 else None
     )
     frames = updates = 0
-    bc_done = cfg["method"] != "bc"
+    bc_done = not pretrain
     timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
     if resume:
         ck = load_checkpoint(run)
@@ -228,7 +227,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             frames += n
             # n-step returns: "next" becomes the observation n decisions ahead, the reward
             # their discounted sum, and TD(0) discounts by γ^steps_to_next_obs
-            rb.extend((nstep(batch.clone()) if nstep is not None else batch).reshape(-1))
+            learn = shape_progress(batch.clone(), gamma=lc["gamma"], weight=lc["progress_shaping"])
+            rb.extend((nstep(learn) if nstep is not None else learn).reshape(-1))
             for m in explore.module[1:]:
                 m.step(n)
             for _ in range(stats.update(batch)):
@@ -236,7 +236,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 sch_c.step()
             metrics: dict[str, float] = {}
             t0 = time.perf_counter()
-            if frames >= cfg["collector"]["init_random_frames"] and len(rb) >= rb._batch_size:
+            if frames >= cfg["collector"]["init_random_frames"] and len(rb) >= rb.batch_size:
                 update = functools.partial(
                     _update, loss, rb, opt_a, opt_c, updater, metrics=metrics
                 )

@@ -1,0 +1,113 @@
+"""A replay buffer that stores each camera frame once and stacks frames at sample time.
+
+The env's ``CatFrames`` gives the policy a stack of the last ``frames`` camera frames. Stored
+as collected, every transition would hold that stack twice (``pixels`` and
+``("next", "pixels")``), each frame six times over. :class:`FrameStackReplay` keeps a
+TorchRL ``TensorDictReplayBuffer`` (uniform sampling, ``dumps``/``loads``) whose entries hold
+the newest frame of each stack only — ``frame`` and ``("next", "frame")`` — and rebuilds both
+stacks from neighbouring entries of the same episode when it samples:
+
+- ``pixels`` of entry ``i`` (episode step ``s``) = ``frame`` of entries ``i − N + 1 … i``,
+  each clamped to the episode's first entry — ``CatFrames``' ``"same"`` padding after a reset;
+- ``("next", "pixels")`` of entry ``i`` whose target lies ``k`` decisions ahead (n-step:
+  ``steps_to_next_obs``) = ``frame`` of entries ``i + k − N + 1 … i + k − 1`` (clamped the
+  same way), then ``("next", "frame")`` of entry ``i``.
+
+Entries are matched to their episode by ``step_count`` (TorchRL's ``StepCounter``); an entry
+whose neighbour has been overwritten (the ring buffer wrapped) falls back to its own frame, as
+at an episode start. Everything else a transition carries is stored once as collected, minus
+``exclude`` (e.g. the 72×128 frames the human-attention network read at collection).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+
+class FrameStackReplay:
+    """Uniform replay of frame-stacked transitions, each frame stored once.
+
+    Args:
+        size: capacity [transitions].
+        batch_size: default sample size.
+        frames: frames per stack (the env's ``CatFrames`` ``N``).
+        cameras: camera frames per decision (channels of one frame).
+        pixels_key: the stacked observation, ``(..., frames · cameras, H, W)``.
+        exclude: keys not stored at all.
+    """
+
+    def __init__(
+        self,
+        *,
+        size: int,
+        batch_size: int,
+        frames: int,
+        cameras: int = 1,
+        pixels_key: str = "pixels",
+        exclude: tuple = (),
+    ) -> None:
+        if frames < 1 or cameras < 1:
+            raise ValueError(f"frames and cameras must be >= 1, got {frames!r}, {cameras!r}")
+        self.rb = TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)
+        self.frames, self.cameras, self.key = int(frames), int(cameras), pixels_key
+        self.exclude = tuple(exclude)
+
+    def __len__(self) -> int:
+        return len(self.rb)
+
+    @property
+    def batch_size(self) -> int:
+        return self.rb._batch_size
+
+    def extend(self, batch: TensorDictBase) -> None:
+        """Store a flat ``(T,)`` batch of consecutive transitions (needs ``step_count``)."""
+        if "step_count" not in batch.keys():
+            raise KeyError(
+                "FrameStackReplay needs 'step_count' (TorchRL's StepCounter) in the batch"
+            )
+        c = self.cameras
+        data = batch.exclude(self.key, ("next", self.key), *self.exclude)
+        data.set("frame", batch.get(self.key)[..., -c:, :, :])
+        data.set(("next", "frame"), batch.get(("next", self.key))[..., -c:, :, :])
+        self.rb.extend(data)
+
+    def sample(self, batch_size: int | None = None) -> TensorDictBase:
+        """A uniform sample with both stacks rebuilt under ``pixels_key``."""
+        s = self.rb.sample(batch_size) if batch_size else self.rb.sample()
+        idx = s.get("index").reshape(-1)
+        step = s.get("step_count").reshape(-1)
+        ahead = s.get("steps_to_next_obs", None)
+        k = torch.ones_like(step) if ahead is None else ahead.reshape(-1).to(step.dtype)
+        n = self.frames
+        past = torch.arange(-n + 1, 1, device=idx.device)  # -N+1 … 0
+        own = s.get("frame")
+        obs = self._frames(idx, step, past.expand(len(idx), n), own)
+        nxt = self._frames(idx, step, k[:, None] + past[None, :-1], own)
+        nxt = torch.cat([nxt, s.get(("next", "frame"))[:, None]], 1)
+        s.set(self.key, obs.flatten(1, 2))
+        s.set(("next", self.key), nxt.flatten(1, 2))
+        return s.exclude("frame", ("next", "frame"))
+
+    def _frames(
+        self, idx: torch.Tensor, step: torch.Tensor, off: torch.Tensor, own: torch.Tensor
+    ) -> torch.Tensor:
+        """``frame`` of the entries ``off`` decisions from ``idx`` in the same episode,
+        clamped to its first decision; ``(B, len(off), cameras, H, W)``."""
+        storage = self.rb.storage
+        off = torch.maximum(off, -step[:, None])  # not before the episode's start
+        j = (idx[:, None] + off) % storage.max_size
+        got = storage[j.reshape(-1)].reshape(j.shape)
+        ok = got.get("step_count").reshape(j.shape) == step[:, None] + off
+        frames = got.get("frame")
+        # a neighbour overwritten by the ring buffer: the entry's own frame, as at a start
+        return torch.where(ok[..., None, None, None], frames, own[:, None])
+
+    def dumps(self, path: str | Path) -> None:
+        self.rb.dumps(path)
+
+    def loads(self, path: str | Path) -> None:
+        self.rb.loads(path)
