@@ -1,4 +1,4 @@
-"""TD3 training throughput: gradient updates/s at batch 16 and env frames/s during training.
+"""Training throughput: TD3 updates/s at batch 16, PPO minibatches/s, env frames/s in training.
 
     python benchmarks/train_throughput.py [--updates 40] [--frames 600] [--compile]
 
@@ -9,6 +9,9 @@ critic encoder shared by the two Q heads, channels-last convolutions, the actor 
 Q1 only), and ``torch.compile`` (with ``--compile``). Part 2 runs a short real training run
 (TD3 on the left turn, AEGIS by default, one update per frame) and prints the share of
 wall-clock spent collecting (env + policy), in the attention network, and in updates.
+Part 3 times a PPO minibatch on DOS (three cameras: a 7×56 token grid) with the policy and the
+value network on separate encoders (the earlier layout) and on one shared trunk (the
+trainer's), and what a 200,000-frame run's updates cost at the shipped epochs.
 """
 
 from __future__ import annotations
@@ -24,7 +27,12 @@ from torchrl.data import Bounded
 from torchrl.objectives import SoftUpdate, TD3Loss
 
 from aegis.trainers.config import load_config
-from aegis.trainers.factories import make_td3_loss, make_td3_modules
+from aegis.trainers.factories import (
+    make_ppo_loss,
+    make_ppo_modules,
+    make_td3_loss,
+    make_td3_modules,
+)
 
 PAPER_NAIVE = "~13 updates/s (1 thread), ~15 (2 threads) for a plain PyTorch version (issue #4)"
 
@@ -93,6 +101,43 @@ def updates_per_second(
     return n / (time.perf_counter() - t)
 
 
+def ppo_seconds_per_minibatch(threads: int, n: int, *, shared: bool, minibatch: int = 64) -> float:
+    """Seconds per PPO minibatch update (DOS1, three cameras)."""
+    torch.set_num_threads(threads)
+    cfg = load_config("ppo", scenario="dos1", overrides=[("method", "vanilla")])
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic = make_ppo_modules(cfg, spec)
+    if not shared:  # the value network on an encoder of its own, as before
+        critic = copy.deepcopy(critic)
+    loss = make_ppo_loss(cfg, actor, critic)
+    opt = torch.optim.Adam(loss.parameters(), 3e-4)
+    b = minibatch
+    td = TensorDict(
+        {
+            "pixels": torch.randint(0, 28, (b, 9, 45, 80), dtype=torch.uint8),
+            "action": torch.rand(b, 1) * 1.8 - 0.9,
+            "action_log_prob": torch.randn(b),
+            "advantage": torch.randn(b, 1),
+            "value_target": torch.randn(b, 1),
+        },
+        [b],
+    )
+
+    def one() -> None:
+        out = loss(td)
+        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        opt.step()
+
+    for _ in range(2):
+        one()
+    t = time.perf_counter()
+    for _ in range(n):
+        one()
+    return (time.perf_counter() - t) / n
+
+
 def training_shares(frames: int, method: str) -> dict[str, float]:
     from aegis.trainers.td3 import train
 
@@ -159,6 +204,26 @@ def main() -> None:
     print(f"{'':48s} {'updates/s':>10s} {'vs naive 1 thread':>18s}")
     for name, r in rows:
         print(f"{name:48s} {r:10.1f} {r / base:18.2f}")
+    cfg = load_config("ppo", scenario="dos1")
+    o, total = cfg["optim"], cfg["total_frames"]
+    per_run = total * o["epochs"] / o["minibatch"]
+    print(
+        f"\nPPO minibatch of {o['minibatch']} on DOS (3 cameras), {o['epochs']} epochs; "
+        f"a {total:,}-frame run is {per_run:,.0f} minibatch updates\n"
+    )
+    print(f"{'':48s} {'s/minibatch':>12s} {'run [h]':>8s} {'speed-up':>9s}")
+    prow = [
+        (
+            f"separate encoders, {t} thread{'s' * (t > 1)}",
+            ppo_seconds_per_minibatch(t, 5, shared=False),
+        )
+        for t in (1, 2)
+    ] + [
+        (f"shared trunk, {t} thread{'s' * (t > 1)}", ppo_seconds_per_minibatch(t, 5, shared=True))
+        for t in (1, 2)
+    ]
+    for name, sec in prow:
+        print(f"{name:48s} {sec:12.3f} {sec * per_run / 3600:8.2f} {prow[0][1] / sec:9.2f}")
     torch.set_num_threads(2)
     sh = training_shares(args.frames, args.method)
     print(

@@ -78,15 +78,20 @@ def _collected(n_steps: int, frames_per_batch: int = 20):
     return torch.cat([b.reshape(-1) for b in batches])
 
 
-@pytest.mark.parametrize("n_steps", [1, 3])
-def test_sampled_stacks_equal_the_online_stacks(n_steps):
+KEEP = (("next", "reward"), ("next", "done"), ("next", "terminated"))
+
+
+@pytest.mark.parametrize("n_steps,keep", [(1, None), (3, None), (3, KEEP)])
+def test_sampled_stacks_equal_the_online_stacks(n_steps, keep):
     data = _collected(n_steps)
-    rb = FrameStackReplay(size=1000, batch_size=64, frames=3, cameras=2)
+    rb = FrameStackReplay(size=1000, batch_size=64, frames=3, cameras=2, keep=keep)
     for i in range(0, len(data), 20):
         rb.extend(data[i : i + 20])
     assert len(rb) == len(data)
     # each frame once: the stored entries hold one frame (2 cameras), not a stack of 3
     assert rb.rb.storage[0]["frame"].shape == (2, 2, 3)
+    # only what was asked for is stored
+    assert ("extra" in rb.rb.storage[0].keys()) == (keep is None)
     seen = set()
     for _ in range(20):
         s = rb.sample()

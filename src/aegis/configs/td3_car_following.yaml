@@ -1,5 +1,6 @@
 # TD3 on the car-following scenario: the paper's hyperparameters (docs/training.md) except τ, the
-# decision every 4 SUMO steps and the scripted-driver warm-up (README "Training")
+# decision every 4 SUMO steps, and learning from the scripted driver's demonstrations (warm-up,
+# cloned start, TD3+BC term; README "Training", docs/training.md)
 method: aegis
 total_frames: 100000
 env: {scenario: car_following, town: train, frames: 3, action_repeat: 4}

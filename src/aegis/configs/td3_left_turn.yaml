@@ -1,6 +1,6 @@
 # TD3 on the unprotected left turn: the paper's hyperparameters (docs/training.md) except τ, the
-# decision every 4 SUMO steps and the scripted-driver warm-up (README "Training"); it does not reach a
-# goal yet (see the README)
+# decision every 4 SUMO steps, and learning from the scripted driver's demonstrations (warm-up,
+# cloned start, TD3+BC term; README "Training", docs/training.md)
 method: aegis
 total_frames: 20000
 env: {scenario: left_turn, town: train, frames: 3, action_repeat: 4}

@@ -192,23 +192,32 @@ def machine_grid(cfg: dict[str, Any]) -> tuple[int, int]:
     return grid_shape(45, 80, n_cameras(cfg["env"]["scenario"]))
 
 
+#: what a TD3 update reads of a stored transition (besides the frames the replay stacks)
+REPLAY_KEYS = (
+    "action",
+    "expert_action",  # behaviour cloning and the demonstration term
+    "demo",
+    "human_attention",  # the guidance target, computed at collection on the token grid
+    "ttc",  # the TTC head's target
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+)
+
+
 def make_replay(cfg: dict[str, Any]) -> FrameStackReplay:
-    """Uniform replay storing each camera frame once (stacks rebuilt at sample time); the
-    72×128 attention frames are not stored: their map was computed at collection. A run
-    shorter than the buffer gets a buffer of its length (nothing is ever evicted either way;
-    TorchRL dumps the whole allocated storage at each checkpoint)."""
+    """Uniform replay storing each camera frame once (stacks rebuilt at sample time) and only
+    what an update reads (``REPLAY_KEYS``). A run shorter than the buffer gets a buffer of its
+    length (nothing is ever evicted either way; TorchRL dumps the whole allocated storage at
+    each checkpoint)."""
     r = cfg["replay_buffer"]
     return FrameStackReplay(
         size=min(r["size"], cfg["total_frames"]),
         batch_size=r["batch_size"],
         frames=cfg["env"]["frames"],
         cameras=n_cameras(cfg["env"]["scenario"]),
-        exclude=(
-            "attention_pixels",
-            ("next", "attention_pixels"),
-            ("next", "human_attention"),
-            ("next", "expert_action"),
-        ),
+        keep=REPLAY_KEYS,
     )
 
 

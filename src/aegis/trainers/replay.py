@@ -15,8 +15,10 @@ stacks from neighbouring entries of the same episode when it samples:
 
 Entries are matched to their episode by ``step_count`` (TorchRL's ``StepCounter``); an entry
 whose neighbour has been overwritten (the ring buffer wrapped) falls back to its own frame, as
-at an episode start. Everything else a transition carries is stored once as collected, minus
-``exclude`` (e.g. the 72×128 frames the human-attention network read at collection).
+at an episode start. Of everything else a transition carries, only the ``keep`` keys are
+stored (all when ``keep`` is None): the 72×128 frames the human-attention network read at
+collection, the collecting actor's outputs and the diagnostics are not needed by an update,
+and every stored key costs a gather per sample.
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ class FrameStackReplay:
         frames: frames per stack (the env's ``CatFrames`` ``N``).
         cameras: camera frames per decision (channels of one frame).
         pixels_key: the stacked observation, ``(..., frames · cameras, H, W)``.
-        exclude: keys not stored at all.
+        keep: the other keys to store (nested keys as tuples; missing ones are skipped);
+            None = all.
     """
 
     def __init__(
@@ -48,13 +51,13 @@ class FrameStackReplay:
         frames: int,
         cameras: int = 1,
         pixels_key: str = "pixels",
-        exclude: tuple = (),
+        keep: tuple | None = None,
     ) -> None:
         if frames < 1 or cameras < 1:
             raise ValueError(f"frames and cameras must be >= 1, got {frames!r}, {cameras!r}")
         self.rb = TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)
         self.frames, self.cameras, self.key = int(frames), int(cameras), pixels_key
-        self.exclude = tuple(exclude)
+        self.keep = None if keep is None else (*keep, "step_count", "steps_to_next_obs")
 
     def __len__(self) -> int:
         return len(self.rb)
@@ -70,7 +73,10 @@ class FrameStackReplay:
                 "FrameStackReplay needs 'step_count' (TorchRL's StepCounter) in the batch"
             )
         c = self.cameras
-        data = batch.exclude(self.key, ("next", self.key), *self.exclude)
+        if self.keep is None:
+            data = batch.exclude(self.key, ("next", self.key))
+        else:
+            data = batch.select(*self.keep, strict=False)
         data.set("frame", batch.get(self.key)[..., -c:, :, :])
         data.set(("next", "frame"), batch.get(("next", self.key))[..., -c:, :, :])
         self.rb.extend(data)

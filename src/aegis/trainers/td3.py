@@ -75,6 +75,8 @@ def _update(
 ) -> int:
     """``n_updates`` TD3 gradient updates on uniform samples; returns the update counter.
     ``train_actor=False`` updates the critic (and the targets) only."""
+    if n_updates <= 0:
+        return updates
     for _ in range(n_updates):
         sample = rb.sample()
         lq, meta = loss.value_loss(sample)
