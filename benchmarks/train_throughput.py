@@ -150,6 +150,7 @@ def training_shares(frames: int, method: str) -> dict[str, float]:
                 ("total_frames", str(frames)),
                 ("run_dir", d),
                 ("collector.init_random_frames", "100"),
+                ("bc.pretrain", "false"),  # the cloned start is a separate phase, not timed here
                 ("logger.backend", "none"),
                 ("eval.every_frames", "1000000"),
                 ("eval.episodes", "1"),

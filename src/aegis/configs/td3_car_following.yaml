@@ -5,7 +5,7 @@ method: aegis
 total_frames: 100000
 env: {scenario: car_following, town: train, frames: 3, action_repeat: 4}
 network: {channels: [6, 16], d: 12, hidden: 256, shared_critic_encoder: true}
-collector: {frames_per_batch: 50, init_random_frames: 1500, warmup: expert, warmup_noise: 0.5}
+collector: {frames_per_batch: 50, init_random_frames: 8000, warmup: expert, warmup_noise: 0.5}
 replay_buffer: {size: 38400, batch_size: 16}
 bc: {pretrain: true, updates: 3000, lr: 0.001, batch_size: 64, critic_updates: 2000}
 optim: {lr_actor: 0.0005, lr_critic: 0.0002, lr_decay: 0.995, utd_ratio: 1.0, tau: 0.005}
