@@ -316,3 +316,23 @@ def test_demo_bc_by_hand_q_filter_and_gradients():
     assert off.item() == 0.0 and not off.requires_grad
     with pytest.raises(ValueError, match="demo_bc"):
         _demo_loss(-1.0)
+
+
+def test_q_action_spread_by_hand():
+    from aegis.trainers.td3 import q_action_spread
+
+    torch.manual_seed(0)
+    loss = _demo_loss(0.0)
+    td = _batch(6)
+    with torch.no_grad():
+        qs = torch.stack(
+            [
+                loss._q(
+                    td.select("pixels").set("action", torch.full((6, 1), v)),
+                    loss.qvalue_network_params,
+                )[:, 0]
+                for v in (-1.0, 0.0, 1.0)
+            ]
+        )
+    want = float((qs.max(0).values - qs.min(0).values).mean())
+    assert q_action_spread(loss, td) == pytest.approx(want, rel=1e-5) and want > 0

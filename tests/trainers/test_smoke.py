@@ -71,6 +71,7 @@ def test_td3_entry_point(tmp_path, method):
     # the guidance window counts actor updates only (not the critic-only ones after cloning)
     assert ck["bc_done"]
     assert (run / "metrics" / "scalars" / "losses" / "bc_mse.csv").exists()
+    assert (run / "metrics" / "scalars" / "losses" / "q_action_spread.csv").exists()
     if method == "random":
         assert int(ck["loss"]["guidance.updates"]) == ck["updates"] - BC_UPDATES
         assert (run / "metrics" / "scalars" / "losses" / "loss_demo.csv").exists()

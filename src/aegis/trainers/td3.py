@@ -101,6 +101,25 @@ def _update(
     return updates
 
 
+def q_action_spread(loss, sample, actions: tuple[float, ...] = (-1.0, 0.0, 1.0)) -> float:
+    """Mean over ``sample`` of max − min of Q1(s, a) over ``actions``: how much the critic's
+    value depends on the action. Near 0 (against |Q|) the actor's gradient is noise — the
+    left turn's critic read 0.3 on Q ≈ 20 when the actor slid to full brake."""
+    with torch.no_grad():
+        td = sample.select(*loss.qvalue_network.in_keys, strict=False)
+        a = td.get(loss.tensor_keys.action)
+        q = torch.stack(
+            [
+                loss._q(
+                    td.set(loss.tensor_keys.action, torch.full_like(a, v)),
+                    loss.qvalue_network_params,
+                )[..., 0]
+                for v in actions
+            ]
+        )
+    return float((q.amax(0) - q.amin(0)).mean())
+
+
 def bc_pretrain(
     loss, rb, *, updates: int, lr: float, batch_size: int, key: str = "expert_action"
 ) -> float:
@@ -266,6 +285,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                     policy_delay=cfg["loss"]["policy_delay"],
                     updates=updates,
                 )
+                metrics["losses/q_action_spread"] = q_action_spread(loss, rb.sample())
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
