@@ -62,10 +62,10 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "tau": 0.005,
     },
     "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 20_000},
-    # --method bc: the actor is first fitted (MSE) to the scripted driver's actions on the
-    # warm-up frames, the critic then fitted to it (critic_updates, counted as updates), and
-    # TD3 fine-tunes both (paper's BC baseline)
-    # bc.pretrain: the same for every method (the actor starts from the cloned policy)
+    # behaviour-cloning start: the actor is fitted (MSE) to the scripted driver's actions on
+    # the warm-up frames, the critic then fitted to it (critic_updates, counted as updates).
+    # --method bc always does it and then runs plain TD3 (the paper's BC baseline, no
+    # demonstration term); bc.pretrain gives every other method the same start
     "bc": {
         "pretrain": False,
         "updates": 3_000,

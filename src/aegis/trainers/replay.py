@@ -90,10 +90,11 @@ class FrameStackReplay:
         k = torch.ones_like(step) if ahead is None else ahead.reshape(-1).to(step.dtype)
         n = self.frames
         past = torch.arange(-n + 1, 1, device=idx.device)  # -N+1 … 0
-        own = s.get("frame")
-        obs = self._frames(idx, step, past.expand(len(idx), n), own)
-        nxt = self._frames(idx, step, k[:, None] + past[None, :-1], own)
-        nxt = torch.cat([nxt, s.get(("next", "frame"))[:, None]], 1)
+        # one gather for both stacks: the N frames up to this entry, then the N − 1 before
+        # the one k decisions ahead (that one is this entry's ("next", "frame"))
+        off = torch.cat([past.expand(len(idx), n), k[:, None] + past[None, :-1]], 1)
+        got = self._frames(idx, step, off, s.get("frame"))
+        obs, nxt = got[:, :n], torch.cat([got[:, n:], s.get(("next", "frame"))[:, None]], 1)
         s.set(self.key, obs.flatten(1, 2))
         s.set(("next", self.key), nxt.flatten(1, 2))
         return s.exclude("frame", ("next", "frame"))
