@@ -23,8 +23,40 @@ def test_kl_and_sim_by_hand():
     q = np.array([[1.0, 3.0]])  # reference → [0.25, 0.75]
     want = 0.25 * math.log(0.25 / 0.5) + 0.75 * math.log(0.75 / 0.5)
     assert M.kl(p, q) == pytest.approx(want, rel=1e-6)
-    assert M.sim(p, q) == pytest.approx(0.25 + 0.5)
+    q0 = np.array([[0.0, 1.0, 3.0]])  # min-max keeps a zero-floored map: → [0, .25, .75]
+    assert M.sim(np.array([[0.0, 1.0, 1.0]]), q0) == pytest.approx(0.25 + 0.5)
     assert M.kl(q, q) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_sim_min_max_normalises_a_floor_away():
+    # MIT similarity.m: (x − min)/(max − min), then sum to 1, then Σ min
+    p = np.array([[2.0, 3.0, 4.0]])  # → [0, .5, 1] → [0, 1/3, 2/3]
+    q = np.array([[1.0, 1.0, 5.0]])  # → [0, 0, 1] → [0, 0, 1]
+    assert M.sim(p, q) == pytest.approx(2 / 3, abs=1e-12)
+    # a constant floor changes nothing (sum-normalising alone would give 0.6 + 0.2 = 0.8)
+    assert M.sim(p + 10.0, q) == pytest.approx(2 / 3, abs=1e-12)
+    assert M.sim(np.array([[1.0, 1.0, 3.0]]), np.array([[1.0, 3.0, 1.0]])) == pytest.approx(0.0)
+
+
+def test_sim_zero_and_constant_maps_as_in_matlab():
+    zero, flat = np.zeros((1, 3)), np.full((1, 3), 2.0)
+    q = np.array([[0.0, 1.0, 3.0]])
+    assert M.sim(zero, q) == pytest.approx(0.0)  # a zero map stays zero
+    assert math.isnan(M.sim(flat, q))  # constant map: 0/0 in the min-max step
+
+
+def test_information_gain_min_max_normalises_a_floor_away():
+    # MIT InfoGain.m on a 2×2 map with a floor of 1
+    s = np.array([[1.0, 2.0], [3.0, 5.0]])  # → [0, .25, .5, 1] / 1.75
+    base = np.array([[2.0, 2.0], [4.0, 2.0]])  # → [0, 0, 1, 0]
+    fix = np.array([[0, 1], [1, 0]])  # fixations on 2.0 and 3.0
+    p = np.array([0.0, 0.25, 0.5, 1.0]) / 1.75
+    b = np.array([0.0, 0.0, 1.0, 0.0])
+    eps = np.finfo(float).eps
+    want = np.mean([np.log2(eps + p[i]) - np.log2(eps + b[i]) for i in (1, 2)])
+    assert M.information_gain(s, fix, base) == pytest.approx(want, rel=1e-9)
+    # sum-normalising alone would read log2((2/11)/(2/10)) / 2 + log2((3/11)/(4/10)) / 2
+    assert M.information_gain(s + 7.0, fix, base) == pytest.approx(want, rel=1e-9)
 
 
 def test_nss_by_hand():
@@ -35,9 +67,9 @@ def test_nss_by_hand():
 
 
 def test_information_gain_bits_per_fixation():
-    s = np.array([[3.0, 1.0]])  # → [0.75, 0.25]
-    base = np.array([[1.0, 1.0]])  # → [0.5, 0.5]
-    fix = np.array([[1, 0]])
+    s = np.array([[0.0, 3.0, 1.0]])  # min-max → [0, 1, 1/3] → [0, .75, .25]
+    base = np.array([[0.0, 1.0, 1.0]])  # → [0, .5, .5]
+    fix = np.array([[0, 1, 0]])
     assert M.information_gain(s, fix, base) == pytest.approx(math.log2(0.75 / 0.5))
     assert M.information_gain(base, fix, base) == pytest.approx(0.0, abs=1e-9)
 

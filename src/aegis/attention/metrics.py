@@ -5,6 +5,12 @@ Every metric is ``metric(prediction, reference)`` like the MIT code's
 or torch (the result has the input's type). ``cc``, ``kl``, ``sim`` compare with a
 continuous reference map; ``nss``, ``information_gain`` and ``auc_judd`` with a *binary
 fixation map*. ``information_gain`` is in bits per fixation against a ``baseline`` map.
+
+Normalisation follows the benchmark's MATLAB code (``code_forMetrics``) exactly: ``cc`` and
+``nss`` z-score each map, ``kl`` sum-normalises, ``sim`` and ``information_gain`` first
+min-max normalise each map to [0, 1] and then sum-normalise, so a constant floor under a map
+does not raise its score. As in MATLAB, a constant non-zero map has no min-max normalisation
+(0/0) and gives NaN for ``sim`` and ``information_gain``; an all-zero map stays zero in ``sim``.
 """
 
 from __future__ import annotations
@@ -12,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-EPS = 2.2204e-16
+EPS = float(np.finfo(np.float64).eps)  # MATLAB eps
 
 
 def _t(x) -> tuple[torch.Tensor, bool]:
@@ -30,7 +36,15 @@ def _flat(x: torch.Tensor) -> torch.Tensor:
 
 
 def _sum1(x: torch.Tensor) -> torch.Tensor:
-    return x / (x.sum(-1, keepdim=True) + EPS)
+    """Sum to 1 per map; an all-zero map stays zero (MATLAB's ``if any(map)``)."""
+    total = x.sum(-1, keepdim=True)
+    return torch.where(total == 0, x, x / total)
+
+
+def _minmax(x: torch.Tensor) -> torch.Tensor:
+    """``(x − min) / (max − min)`` per map (NaN where the map is constant, as in MATLAB)."""
+    lo, hi = x.amin(-1, keepdim=True), x.amax(-1, keepdim=True)
+    return (x - lo) / (hi - lo)
 
 
 def _z(x: torch.Tensor) -> torch.Tensor:
@@ -54,11 +68,17 @@ def kl(prediction, reference):
     return _out((q * torch.log(EPS + q / (p + EPS))).sum(-1), was)
 
 
+def _sim_normalise(x: torch.Tensor) -> torch.Tensor:
+    """MIT ``similarity.m``: min-max, then sum to 1 — unless the map is all zero."""
+    zero = (x == 0).all(-1, keepdim=True)
+    return torch.where(zero, x, _sum1(_minmax(x)))
+
+
 def sim(prediction, reference):
-    """Histogram intersection ``Σ min(P, Q)`` of the sum-normalised maps."""
+    """Histogram intersection ``Σ min(P, Q)`` of the min-max- then sum-normalised maps."""
     p, was = _t(prediction)
     q, _ = _t(reference)
-    p, q = _sum1(_flat(p)), _sum1(_flat(q))
+    p, q = _sim_normalise(_flat(p)), _sim_normalise(_flat(q))
     return _out(torch.minimum(p, q).sum(-1), was)
 
 
@@ -71,11 +91,14 @@ def nss(prediction, fixations):
 
 
 def information_gain(prediction, fixations, baseline):
-    """Bits per fixation gained over ``baseline`` (MIT ``InfoGain``)."""
+    """Bits per fixation gained over ``baseline`` (MIT ``InfoGain``): both maps min-max,
+    then sum-normalised; ``mean over fixations of log2(ε + P) − log2(ε + B)``."""
     p, was = _t(prediction)
     f, _ = _t(fixations)
     b, _ = _t(baseline)
-    p, b = _sum1(_flat(p)), _sum1(_flat(b).expand_as(_flat(p)))
+    p, b = _flat(p), _flat(b).expand_as(_flat(p))
+    p, b = _minmax(p), _minmax(b)
+    p, b = p / p.sum(-1, keepdim=True), b / b.sum(-1, keepdim=True)
     f = (_flat(f) > 0).double()
     gain = (torch.log2(EPS + p) - torch.log2(EPS + b)) * f
     return _out(gain.sum(-1) / f.sum(-1).clamp_min(1), was)

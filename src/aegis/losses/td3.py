@@ -43,6 +43,9 @@ class GuidedTD3Loss(TD3Loss):
             mean |Q| as in TD3+BC (Fujimoto & Gu 2021), so the weight is free of the reward
             scale: ``demo_bc · mean|Q| · Σ_demo,filtered (π(s) − a_demo)² / B``; 0 = off.
         demo_q_filter: apply the Q-filter (else every demonstration in the sample counts).
+        demo_all: label every transition with the scripted driver's action on the learner's
+            own state (``expert_action``), not only the warm-up ones — DAgger-style
+            (Ross et al. 2011) imitation beside the RL objective; a different method class.
         **kwargs: :class:`TD3Loss` keyword arguments.
     """
 
@@ -57,6 +60,7 @@ class GuidedTD3Loss(TD3Loss):
         preact_l2: float = 0.0,
         demo_bc: float = 0.0,
         demo_q_filter: bool = True,
+        demo_all: bool = False,
         **kwargs,
     ) -> None:
         if preact_l2 < 0:
@@ -73,6 +77,7 @@ class GuidedTD3Loss(TD3Loss):
         self.preact_l2 = float(preact_l2)
         self.demo_bc = float(demo_bc)
         self.demo_q_filter = bool(demo_q_filter)
+        self.demo_all = bool(demo_all)
         self.guidance = guidance
         self.ttc = ttc
 
@@ -173,6 +178,8 @@ class GuidedTD3Loss(TD3Loss):
 
     def _demo_terms(self, tensordict, td, q1, q_demo) -> dict[str, torch.Tensor]:
         keep = tensordict.get("demo").reshape(q1.shape)
+        if self.demo_all:
+            keep = torch.ones_like(keep)
         if self.demo_q_filter:
             keep = keep & (q_demo.detach() > q1.detach())
         err = (td.get(self.tensor_keys.action) - tensordict.get("expert_action")).pow(2).sum(-1)

@@ -87,6 +87,9 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         # Q-filtered behaviour cloning on the warm-up demonstrations (GuidedTD3Loss); 0 = off
         "demo_bc": 0.0,
         "demo_q_filter": True,
+        # label every transition with the scripted driver's action (DAgger-style), not only
+        # the warm-up ones; a different method class (docs/training.md)
+        "demo_all": False,
         # potential-based progress shaping of the learning reward [reward / m]; 0 = off
         "progress_shaping": 0.0,
     },

@@ -142,6 +142,7 @@ def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3L
         # the BC baseline is the paper's: cloned, then plain TD3 (no demonstration term)
         demo_bc=0.0 if cfg["method"] == "bc" else cfg["loss"].get("demo_bc", 0.0),
         demo_q_filter=cfg["loss"].get("demo_q_filter", True),
+        demo_all=cfg["loss"].get("demo_all", False),
     )
     loss.make_value_estimator(gamma=cfg["loss"]["gamma"])
     return loss
