@@ -3,6 +3,7 @@ checkpoint; a TD3 run killed mid-way resumes from its last checkpoint."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -86,6 +87,18 @@ def test_td3_entry_point(tmp_path, method):
     kept = torch.load(run / "best_actor.pt", weights_only=True)
     assert kept["frames"] == test["kept_at_frames"] and kept["actor"]
     assert (run / "metrics" / "scalars" / "test" / "success.csv").exists()
+    # ... through aegis.eval, which also wrote what its machine attention looked at
+    report = json.loads((run / "eval" / "test.json").read_text())
+    assert report["mean"]["success"] == test["success"] and -1 <= report["mean"]["cc"] <= 1
+    assert abs(sum(report["focus"].values()) - 1) < 0.05
+    if method == "random":  # and the CLI evaluates the kept actor again, fixed action
+        r = _run(
+            ["aegis.eval", str(run), "--town", "train", "--episodes", "1", "--fixed-action", "0.6"]
+        )
+        assert r.returncode == 0, r.stderr[-3000:]
+        fixed = json.loads((run / "eval" / "train-fixed0p6.json").read_text())
+        assert fixed["fixed_action"] == 0.6 and len(fixed["episodes"]) == 1
+        assert "| success |" in (run / "eval" / "train-fixed0p6.md").read_text()
 
 
 def test_ppo_entry_point(tmp_path):
@@ -113,7 +126,9 @@ def test_ppo_entry_point(tmp_path):
     assert ck["frames"] == 128 and ck["updates"] == 4
     # DOS: the kept actor drove all 20 evaluation cases of the unseen town
     test = yaml.safe_load((run / "summary.yaml").read_text())["test"]
-    assert test["steps"] >= 20 and test["kept_at_frames"] == 128
+    assert test["kept_at_frames"] == 128
+    report = json.loads((run / "eval" / "test.json").read_text())
+    assert sorted(e["case"] for e in report["episodes"]) == list(range(5, 25))
 
 
 def test_unknown_scenario_exits_with_valid_list():

@@ -38,10 +38,17 @@ def n_cameras(scenario: str) -> int:
 
 
 def make_env(
-    cfg: dict[str, Any], *, town: str | None = None, case=None, fixed_action: float | None = None
+    cfg: dict[str, Any],
+    *,
+    town: str | None = None,
+    case=None,
+    fixed_action: float | None = None,
+    attention: bool | None = None,
 ) -> EnvBase:
     """The TorchRL env with frame stacking (``CatFrames``) on ``pixels`` and the episode's
-    decision count (``StepCounter``: ``step_count``, which the replay buffer stacks by)."""
+    decision count (``StepCounter``: ``step_count``, which the replay buffer stacks by).
+    ``attention`` renders the 72×128 frames of the human-attention network (default: for
+    ``method: aegis`` only)."""
     e = cfg["env"]
     base = AegisEnv(
         e["scenario"],
@@ -49,7 +56,7 @@ def make_env(
         case=e["case"] if case is None else case,
         config=e.get("scenario_config") or None,
         fixed_action=fixed_action,
-        attention=cfg["method"] == "aegis",  # 72×128 frames for the human-attention network
+        attention=cfg["method"] == "aegis" if attention is None else attention,
         expert=expert_warmup(cfg),
         action_repeat=e.get("action_repeat", 1),
     )

@@ -14,9 +14,10 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from aegis.envs.scenarios.dos_common import EVAL_CASES
 from aegis.envs.transforms import AttentionMapTransform, RandomAttention
-from aegis.trainers.factories import machine_grid, make_env
+from aegis.eval.rollouts import episode_metrics, episode_steps, evaluate_policy
+from aegis.eval.run import report, write
+from aegis.trainers.factories import machine_grid
 
 log = logging.getLogger(__name__)
 
@@ -95,11 +96,6 @@ def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTrans
     return t
 
 
-def episode_steps(env) -> int:
-    """Decisions an evaluation rollout may take: the scenario's time limit, and a margin."""
-    return env.base_env.scenario.config["time_limit"] + 5
-
-
 def evaluate(
     env: EnvBase, policy, episodes: int, max_steps: int, att: AttentionMapTransform | None = None
 ) -> dict[str, float]:
@@ -117,14 +113,8 @@ def evaluate(
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         for _ in range(episodes):
             r = env.rollout(max_steps, policy, break_when_any_done=True)
-            nxt = r["next"]
-            goal, hit = bool(nxt["goal"][-1]), bool(nxt["collision"][-1])
-            out["success"] += float(goal)
-            out["collision"] += float(hit)
-            out["timeout"] += float(not (goal or hit))  # ran out of time (or max_steps)
-            out["return"] += float(nxt["reward"].sum())
-            out["travelled"] += float(nxt["travelled"][-1])
-            out["ttc"] += float(nxt["ttc"].mean())
+            for k, v in episode_metrics(r).items():
+                out[k] += v
             steps += r.numel()
     if was_on:
         att.enabled = True
@@ -216,32 +206,22 @@ class BestActor:
         return True
 
 
-def evaluate_test_town(cfg: dict[str, Any], actor, *, episodes: int) -> dict[str, float]:
-    """``actor`` in the unseen test town: the 20 evaluation cases of a DOS scenario (one
-    episode each), else ``episodes`` seeded episodes. Opens (and closes) its own env: call it
-    after the training env is closed (libsumo is one simulation per process)."""
-    dos = cfg["env"]["scenario"].startswith("dos")
-    env = make_env(cfg, town="test", case="eval" if dos else None)
-    try:
-        env.set_seed(cfg["seed"] + 10_000)
-        if not dos:
-            return evaluate(env, actor, episodes, episode_steps(env))
-        runs = []
-        for case in EVAL_CASES:
-            env.base_env.scenario.case = case
-            runs.append(evaluate(env, actor, 1, episode_steps(env)))
-        return {k: sum(r[k] for r in runs) / len(runs) for k in runs[0]}
-    finally:
-        env.close()
-
-
 def final_test(cfg: dict[str, Any], actor, best: BestActor, loggers, *, frames: int) -> dict:
-    """The kept actor (:class:`BestActor`) in the unseen test town, logged as ``test/``;
-    returns the metrics with the frame count and train-town success it was kept at."""
+    """The kept actor (:class:`BestActor`) in the unseen test town (:func:`aegis.eval.
+    evaluate_policy`: a DOS scenario's 20 evaluation cases, else ``eval.test_episodes``
+    seeded episodes), logged as ``test/`` and written to ``eval/test.json`` / ``.md`` in the
+    run directory; returns the mean metrics with the frame count and train-town success it
+    was kept at. Opens (and closes) its own env: call it after the training env is closed
+    (libsumo is one simulation per process)."""
     best.restore(actor)
-    r = evaluate_test_town(cfg, actor, episodes=cfg["eval"]["test_episodes"])
-    loggers.log({f"test/{k}": v for k, v in r.items()}, step=frames)
-    return {**r, "kept_at_frames": best.frames, "kept_train_success": best.success}
+    res = evaluate_policy(cfg, actor, town="test", episodes=cfg["eval"]["test_episodes"])
+    kept = {"kept_at_frames": best.frames, "kept_train_success": best.success}
+    run = best.path.parent
+    write(
+        report(cfg, res, run=run, town="test", fixed_action=None, kept=kept), run / "eval" / "test"
+    )
+    loggers.log({f"test/{k}": v for k, v in res["mean"].items()}, step=frames)
+    return {**res["mean"], **kept}
 
 
 def action_metrics(batch: TensorDictBase) -> dict[str, float]:

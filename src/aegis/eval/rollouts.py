@@ -1,0 +1,147 @@
+"""Evaluation episodes of a policy in one town, with what it looked at.
+
+:func:`evaluate_policy` opens its own env (libsumo is one simulation per process: close any
+other env first), drives deterministic episodes — in a DOS test town the 20 evaluation cases,
+one episode each, else ``episodes`` seeded episodes — and returns per-episode driving metrics
+(success, collision, timeout, return, survival distance [m], mean TTC [s]) and, with
+``attention=True``, per-episode means of the machine attention's similarity to the learned
+human attention, its spatial entropy and its focus-category ratios (and the same entropy and
+ratios of the learned human attention, the paper's reference row).
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import time
+from typing import Any
+
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from aegis.envs.classes import NUM_CLASSES
+from aegis.envs.scenarios.dos_common import EVAL_CASES
+from aegis.eval import attention_stats as A
+from aegis.trainers.factories import machine_grid, make_env, n_cameras
+
+log = logging.getLogger(__name__)
+
+DRIVING = ("success", "collision", "timeout", "return", "travelled", "ttc", "steps")
+SIMILARITY = ("cc", "kl", "sim", "nss")
+
+
+def episode_steps(env) -> int:
+    """Decisions an evaluation rollout may take: the scenario's time limit, and a margin."""
+    return env.base_env.scenario.config["time_limit"] + 5
+
+
+def episode_metrics(rollout) -> dict[str, float]:
+    """How one rollout ended and went: success / collision / timeout flags, return,
+    survival distance ``travelled`` [m] (up to the end or the incident), mean TTC [s]."""
+    nxt = rollout["next"]
+    goal, hit = bool(nxt["goal"][-1]), bool(nxt["collision"][-1])
+    return {
+        "success": float(goal),
+        "collision": float(hit),
+        "timeout": float(not (goal or hit)),
+        "return": float(nxt["reward"].sum()),
+        "travelled": float(nxt["travelled"][-1]),
+        "ttc": float(nxt["ttc"].mean()),
+        "steps": float(rollout.numel()),
+    }
+
+
+def attention_metrics(rollout, *, grid: tuple[int, int], cameras: int) -> dict[str, Any]:
+    """Per-episode means of the attention statistics (:mod:`aegis.eval.attention_stats`) of
+    the machine attention the policy wrote and the learned human attention on its frames."""
+    machine = rollout["machine_attention"].double()
+    human = rollout["human_attention"].double()
+    newest = rollout["pixels"][:, -cameras:]  # frames are stacked oldest → newest
+    classes = A.token_classes(newest, grid, n_cameras=cameras)
+    out: dict[str, Any] = {k: float(v.mean()) for k, v in A.similarity(machine, human).items()}
+    out["entropy"] = float(A.spatial_entropy(machine).mean())
+    out["human_entropy"] = float(A.spatial_entropy(human).mean())
+    out["focus"] = A.focus_ratios(machine, classes).mean(0)
+    out["human_focus"] = A.focus_ratios(human, classes).mean(0)
+    return out
+
+
+def evaluate_policy(
+    cfg: dict[str, Any],
+    actor,
+    *,
+    town: str,
+    episodes: int,
+    fixed_action: float | None = None,
+    attention: bool = True,
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """Deterministic episodes of ``actor`` (a TensorDictModule writing ``action`` and
+    ``machine_attention``) in ``town``; returns ``{"episodes": [...], "mean": {...},
+    "focus": {...}, "human_focus": {...}, "seconds": s}``.
+
+    Args:
+        cfg: the run's resolved config.
+        town: ``"train"`` or ``"test"``.
+        episodes: episodes to drive (ignored in a DOS test town: its 20 evaluation cases).
+        fixed_action: drive with this constant action instead of the policy's (the paper's
+            fixed-action setting, throttle 0.6): the attention is then compared on the same
+            frames for every method.
+        attention: also compute the attention statistics (renders the 72×128 frames and runs
+            the human-attention network each step).
+        seed: env seed (default: the run's seed + 10,000 in the test town, + 20,000 in the
+            train town, so no evaluation replays a training episode's seed).
+    """
+    if town not in ("train", "test"):
+        raise ValueError(f"town must be 'train' or 'test', got {town!r}")
+    dos = cfg["env"]["scenario"].startswith("dos")
+    cases = EVAL_CASES if dos and town == "test" else (None,) * int(episodes)
+    env = make_env(
+        cfg,
+        town=town,
+        case="eval" if dos and town == "test" else None,
+        fixed_action=fixed_action,
+        attention=attention,
+    )
+    grid, cameras = machine_grid(cfg), n_cameras(cfg["env"]["scenario"])
+    if attention:
+        from aegis.attention import HumanAttention
+
+        env.append_transform(HumanAttention(grid=grid))
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    try:
+        env.set_seed(
+            int(cfg["seed"]) + (10_000 if town == "test" else 20_000) if seed is None else seed
+        )
+        max_steps = episode_steps(env)
+        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+            for case in cases:
+                if case is not None:
+                    env.base_env.scenario.case = case
+                r = env.rollout(max_steps, actor, break_when_any_done=True)
+                row: dict[str, Any] = {"case": case, **episode_metrics(r)}
+                if attention:
+                    row.update(attention_metrics(r, grid=grid, cameras=cameras))
+                rows.append(row)
+    finally:
+        env.close()
+    return summarise(rows, seconds=time.perf_counter() - t0)
+
+
+def summarise(rows: list[dict[str, Any]], *, seconds: float) -> dict[str, Any]:
+    """Means over episodes of every scalar; focus ratios as ``{class: share}``."""
+    sums: dict[str, float] = collections.defaultdict(float)
+    focus = {"focus": torch.zeros(NUM_CLASSES), "human_focus": torch.zeros(NUM_CLASSES)}
+    for row in rows:
+        for k, v in row.items():
+            if k in focus:
+                focus[k] += v / len(rows)
+            elif isinstance(v, float):
+                sums[k] += v / len(rows)
+    episodes = [{k: v for k, v in row.items() if k not in focus} for row in rows]
+    out: dict[str, Any] = {"episodes": episodes, "mean": dict(sums), "seconds": seconds}
+    if rows and "focus" in rows[0]:
+        for k, v in focus.items():
+            out[k] = A.named_ratios(v[None], min_share=0.005)
+    return out
