@@ -56,13 +56,24 @@ def _batch(b: int) -> TensorDict:
 
 
 def updates_per_second(
-    threads: int, n: int, *, optimised: bool = True, compile_: bool = False
+    threads: int,
+    n: int,
+    *,
+    optimised: bool = True,
+    compile_: bool = False,
+    method: str = "vanilla",
 ) -> float:
+    """TD3 updates/s; ``method`` aegis / cam keeps the guidance term on for every update
+    (AEGIS: a target map in the batch; CAM: Grad-CAM of the actor's encoder each update)."""
     torch.set_num_threads(threads)
     cfg = load_config(
         "td3",
         scenario="left_turn",
-        overrides=[("method", "vanilla"), ("network.shared_critic_encoder", str(optimised))],
+        overrides=[
+            ("method", method),
+            ("network.shared_critic_encoder", str(optimised)),
+            ("loss.guidance_updates", "1000000000"),
+        ],
     )
     spec = Bounded(-1.0, 1.0, (1,))
     actor, critic, _ = make_td3_modules(cfg, spec)
@@ -81,6 +92,8 @@ def updates_per_second(
     oa = torch.optim.Adam(pa, 5e-4, fused=fused)
     oc = torch.optim.Adam(pc, 2e-4, fused=fused)
     td = _batch(16)
+    if method == "aegis":
+        td["human_attention"] = torch.rand(16, *actor.module.encoder.grid)
 
     def one() -> None:
         lq, _ = loss.value_loss(td)
@@ -200,11 +213,23 @@ def main() -> None:
                 updates_per_second(2, args.updates, compile_=True),
             )
         )
+    guided = [
+        (
+            "guidance on, AEGIS target (in the batch), 2 thr",
+            updates_per_second(2, args.updates, method="aegis"),
+        ),
+        (
+            "guidance on, CAM target (Grad-CAM), 2 threads",
+            updates_per_second(2, args.updates, method="cam"),
+        ),
+    ]
+    rows += guided
     base = rows[0][1]
     print(f"\nguided-TD3 gradient updates at batch 16 (reference: {PAPER_NAIVE})\n")
     print(f"{'':48s} {'updates/s':>10s} {'vs naive 1 thread':>18s}")
     for name, r in rows:
         print(f"{name:48s} {r:10.1f} {r / base:18.2f}")
+    print(f"CAM-guided update time / AEGIS-guided: {guided[0][1] / guided[1][1]:.2f}×")
     cfg = load_config("ppo", scenario="dos1")
     o, total = cfg["optim"], cfg["total_frames"]
     per_run = total * o["epochs"] / o["minibatch"]

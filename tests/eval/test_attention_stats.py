@@ -37,7 +37,7 @@ def test_token_classes_and_focus_ratios_by_hand():
     r = A.focus_ratios(att, cls)[0]
     assert r[CAR] == pytest.approx(0.5) and r[SKY] == pytest.approx(0.25)
     assert r[ROAD] == pytest.approx(0.25) and r.sum() == pytest.approx(1.0)
-    assert list(A.named_ratios(r[None]))[0] == "car"
+    assert next(iter(A.named_ratios(r[None]))) == "car"
 
 
 def test_similarity_orders_a_matching_map_first():

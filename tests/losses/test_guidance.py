@@ -10,7 +10,13 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
 
-from aegis.losses import AttentionGuidanceLoss, TTCLoss, attention_kl, to_distribution
+from aegis.losses import (
+    AttentionGuidanceLoss,
+    CAMTarget,
+    TTCLoss,
+    attention_kl,
+    to_distribution,
+)
 from aegis.trainers.factories import make_td3_loss, make_td3_modules
 
 
@@ -336,3 +342,62 @@ def test_q_action_spread_by_hand():
         )
     want = float((qs.max(0).values - qs.min(0).values).mean())
     assert q_action_spread(loss, td) == pytest.approx(want, rel=1e-5) and want > 0
+
+
+def test_demo_all_labels_every_transition():
+    torch.manual_seed(0)
+    loss = _demo_loss(0.4)
+    loss.demo_q_filter, loss.demo_all = False, True
+    td = _batch(8)
+    td["expert_action"] = torch.rand(8, 1) * 2 - 1
+    td["demo"] = torch.zeros(8, 1, dtype=torch.bool)  # no warm-up transition in the sample
+    terms = loss.actor_terms(td)
+    assert terms["demo_filtered"].item() == 1.0 and terms["loss_demo"].item() > 0
+
+
+def test_cam_target_is_grad_cam_of_the_actor_encoder():
+    cfg = {**CFG, "method": "cam", "algo": "td3"}
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(cfg, spec)
+    loss = make_td3_loss(cfg, actor, critic, spec)
+    source = loss.guidance.source
+    assert isinstance(source, CAMTarget)
+    td = _batch(3).exclude("human_attention")  # CAM needs no attached map
+    terms = loss.actor_terms(td)
+    assert terms["loss_attention"].requires_grad
+    # by hand: features of the last conv, weights = spatial mean of ∂ preact / ∂ features
+    enc = actor.module.encoder
+    feats = []
+    h = enc.conv.register_forward_hook(lambda m, i, o: feats.append(o))
+    out = actor(td.select("pixels").clone())
+    h.remove()
+    pre = out["action_preact"]
+    (g,) = torch.autograd.grad((pre.detach().sign() * pre).sum(), feats[0], retain_graph=True)
+    want = torch.relu((g.mean((-2, -1), keepdim=True) * feats[0]).sum(1))
+    got = source(out)
+    assert got.shape == (3, *enc.grid) and not got.requires_grad
+    torch.testing.assert_close(got, want.detach())
+    assert (got.flatten(1).sum(1) > 0).any()  # at least one sample has a target to follow
+    # each sample's map explains its own action only (no mixing across the batch)
+    (g1,) = torch.autograd.grad(out["action_preact"][1].sum(), feats[0], retain_graph=True)
+    assert g1[0].abs().sum() == 0 and g1[1].abs().sum() > 0
+
+
+def test_cam_method_runs_for_ppo():
+    from aegis.trainers.factories import make_ppo_loss, make_ppo_modules
+
+    cfg = {
+        **CFG,
+        "method": "cam",
+        "algo": "ppo",
+        "loss": {
+            **CFG["loss"],
+            "clip": 0.2,
+            "entropy_coef": 0.0,
+            "value_coef": 0.5,
+            "gae_lambda": 0.95,
+        },
+    }
+    actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
+    loss = make_ppo_loss(cfg, actor, critic)
+    assert isinstance(loss.guidance.source, CAMTarget) and loss.guidance.source.out_key == "loc"

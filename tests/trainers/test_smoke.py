@@ -45,7 +45,7 @@ def _ckpt(run: Path) -> dict:
     return torch.load(run / "checkpoint.pt", weights_only=True)
 
 
-@pytest.mark.parametrize("method", ["random", "bc"])
+@pytest.mark.parametrize("method", ["random", "bc", "cam"])
 def test_td3_entry_point(tmp_path, method):
     run = tmp_path / "td3"
     r = _run(
@@ -91,14 +91,26 @@ def test_td3_entry_point(tmp_path, method):
     report = json.loads((run / "eval" / "test.json").read_text())
     assert report["mean"]["success"] == test["success"] and -1 <= report["mean"]["cc"] <= 1
     assert abs(sum(report["focus"].values()) - 1) < 0.05
-    if method == "random":  # and the CLI evaluates the kept actor again, fixed action
+    if method == "random":  # the CLI again: fixed action, noisier masks
         r = _run(
-            ["aegis.eval", str(run), "--town", "train", "--episodes", "1", "--fixed-action", "0.6"]
+            [
+                "aegis.eval",
+                str(run),
+                "--town",
+                "train",
+                "--episodes",
+                "1",
+                "--fixed-action",
+                "0.6",
+                "--corruption",
+                "0.2",
+            ]
         )
         assert r.returncode == 0, r.stderr[-3000:]
-        fixed = json.loads((run / "eval" / "train-fixed0p6.json").read_text())
+        fixed = json.loads((run / "eval" / "train-fixed0p6-corrupt0p2.json").read_text())
         assert fixed["fixed_action"] == 0.6 and len(fixed["episodes"]) == 1
-        assert "| success |" in (run / "eval" / "train-fixed0p6.md").read_text()
+        assert fixed["corruption"] == 0.2
+        assert "| success |" in (run / "eval" / "train-fixed0p6-corrupt0p2.md").read_text()
 
 
 def test_ppo_entry_point(tmp_path):

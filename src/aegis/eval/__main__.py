@@ -7,7 +7,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from aegis.eval.run import evaluate_run, to_markdown, write
+from aegis.eval.run import evaluate_run, output_tag, to_markdown, write
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,12 +16,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--town", choices=("train", "test"), default="test")
     p.add_argument("--episodes", type=int, default=10, help="ignored in a DOS test town (20 cases)")
     p.add_argument("--fixed-action", type=float, default=None, help="e.g. 0.6 (the paper's)")
+    p.add_argument(
+        "--corruption", type=float, default=0.0, help="noisier masks at this level in [0, 1]"
+    )
     p.add_argument("--no-attention", action="store_true", help="driving metrics only")
     p.add_argument("--out", type=Path, default=None, help="output path without suffix")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.episodes < 1:
         p.error(f"--episodes must be >= 1, got {args.episodes!r}")
+    if not 0.0 <= args.corruption <= 1.0:
+        p.error(f"--corruption must lie in [0, 1], got {args.corruption!r}")
     if args.fixed_action is not None and not -1.0 <= args.fixed_action <= 1.0:
         p.error(f"--fixed-action must lie in [-1, 1], got {args.fixed_action!r}")
     try:
@@ -31,12 +36,11 @@ def main(argv: list[str] | None = None) -> int:
             episodes=args.episodes,
             fixed_action=args.fixed_action,
             attention=not args.no_attention,
+            corruption=args.corruption,
         )
     except (FileNotFoundError, ValueError, RuntimeError) as err:
         p.exit(2, f"python -m aegis.eval: error: {err}\n")
-    tag = args.town
-    if args.fixed_action is not None:  # 0.6 → test-fixed0p6 (no dot: the suffix is added)
-        tag += "-fixed" + f"{args.fixed_action:g}".replace(".", "p")
+    tag = output_tag(args.town, args.fixed_action, args.corruption)
     js, md = write(res, args.out or args.run_dir / "eval" / tag)
     logging.info("%s\nwrote %s and %s", to_markdown(res), js, md)
     return 0

@@ -14,12 +14,15 @@ from __future__ import annotations
 import collections
 import logging
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from aegis.envs.classes import NUM_CLASSES
+from aegis.envs.corruption import MaskCorruption
 from aegis.envs.scenarios.dos_common import EVAL_CASES
 from aegis.eval import attention_stats as A
 from aegis.trainers.factories import machine_grid, make_env, n_cameras
@@ -74,6 +77,7 @@ def evaluate_policy(
     episodes: int,
     fixed_action: float | None = None,
     attention: bool = True,
+    corruption: float = 0.0,
     seed: int | None = None,
 ) -> dict[str, Any]:
     """Deterministic episodes of ``actor`` (a TensorDictModule writing ``action`` and
@@ -89,9 +93,45 @@ def evaluate_policy(
             frames for every method.
         attention: also compute the attention statistics (renders the 72×128 frames and runs
             the human-attention network each step).
+        corruption: degrade the segmentation masks at this level
+            (:class:`~aegis.envs.corruption.MaskCorruption`, seeded like the env).
         seed: env seed (default: the run's seed + 10,000 in the test town, + 20,000 in the
             train town, so no evaluation replays a training episode's seed).
     """
+    t0 = time.perf_counter()
+    grid, cameras = machine_grid(cfg), n_cameras(cfg["env"]["scenario"])
+    rows: list[dict[str, Any]] = []
+    episodes_of = rollouts(
+        cfg,
+        actor,
+        town=town,
+        episodes=episodes,
+        fixed_action=fixed_action,
+        attention=attention,
+        corruption=corruption,
+        seed=seed,
+    )
+    for case, r in episodes_of:
+        row: dict[str, Any] = {"case": case, **episode_metrics(r)}
+        if attention:
+            row.update(attention_metrics(r, grid=grid, cameras=cameras))
+        rows.append(row)
+    return summarise(rows, seconds=time.perf_counter() - t0)
+
+
+def rollouts(
+    cfg: dict[str, Any],
+    actor,
+    *,
+    town: str,
+    episodes: int,
+    fixed_action: float | None = None,
+    attention: bool = True,
+    corruption: float = 0.0,
+    seed: int | None = None,
+) -> Iterator[tuple[int | None, TensorDictBase]]:
+    """The evaluation episodes of :func:`evaluate_policy` as ``(DOS case or None, rollout)``
+    pairs; the env is opened here and closed when the iteration ends."""
     if town not in ("train", "test"):
         raise ValueError(f"town must be 'train' or 'test', got {town!r}")
     dos = cfg["env"]["scenario"].startswith("dos")
@@ -103,30 +143,25 @@ def evaluate_policy(
         fixed_action=fixed_action,
         attention=attention,
     )
-    grid, cameras = machine_grid(cfg), n_cameras(cfg["env"]["scenario"])
-    if attention:
-        from aegis.attention import HumanAttention
-
-        env.append_transform(HumanAttention(grid=grid))
-    t0 = time.perf_counter()
-    rows: list[dict[str, Any]] = []
+    if seed is None:
+        seed = int(cfg["seed"]) + (10_000 if town == "test" else 20_000)
     try:
-        env.set_seed(
-            int(cfg["seed"]) + (10_000 if town == "test" else 20_000) if seed is None else seed
-        )
+        if corruption:  # before frame stacking: each new frame is corrupted once
+            env.insert_transform(0, MaskCorruption(level=corruption, seed=seed))
+        if attention:
+            from aegis.attention import HumanAttention
+
+            env.append_transform(HumanAttention(grid=machine_grid(cfg)))
+        env.set_seed(seed)
         max_steps = episode_steps(env)
-        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-            for case in cases:
-                if case is not None:
-                    env.base_env.scenario.case = case
+        for case in cases:
+            if case is not None:
+                env.base_env.scenario.case = case
+            with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
                 r = env.rollout(max_steps, actor, break_when_any_done=True)
-                row: dict[str, Any] = {"case": case, **episode_metrics(r)}
-                if attention:
-                    row.update(attention_metrics(r, grid=grid, cameras=cameras))
-                rows.append(row)
+            yield case, r
     finally:
         env.close()
-    return summarise(rows, seconds=time.perf_counter() - t0)
 
 
 def summarise(rows: list[dict[str, Any]], *, seconds: float) -> dict[str, Any]:

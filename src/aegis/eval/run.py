@@ -66,12 +66,20 @@ def evaluate_run(
     episodes: int = 10,
     fixed_action: float | None = None,
     attention: bool = True,
+    corruption: float = 0.0,
 ) -> dict[str, Any]:
     """:func:`~aegis.eval.evaluate_policy` of the run's kept actor, with the run's identity."""
     cfg, actor, meta = load_actor(run)
     res = evaluate_policy(
-        cfg, actor, town=town, episodes=episodes, fixed_action=fixed_action, attention=attention
+        cfg,
+        actor,
+        town=town,
+        episodes=episodes,
+        fixed_action=fixed_action,
+        attention=attention,
+        corruption=corruption,
     )
+    res["corruption"] = corruption
     return report(cfg, res, run=run, town=town, fixed_action=fixed_action, kept=meta)
 
 
@@ -96,6 +104,16 @@ def report(
         **kept,
         **res,
     }
+
+
+def output_tag(town: str, fixed_action: float | None = None, corruption: float = 0.0) -> str:
+    """File stem of an evaluation: ``test``, ``test-fixed0p6``, ``train-corrupt0p2`` …"""
+    tag = town
+    if fixed_action is not None:
+        tag += "-fixed" + f"{fixed_action:g}".replace(".", "p")
+    if corruption:
+        tag += "-corrupt" + f"{corruption:g}".replace(".", "p")
+    return tag
 
 
 def to_markdown(res: dict[str, Any]) -> str:

@@ -52,8 +52,52 @@ def attention_kl(
     return (p * torch.log(EPS + p / (q + EPS))).sum(-1)
 
 
+class CAMTarget:
+    """Guidance source of the CAM-guided baseline: class activation maps of the policy's own
+    encoder, computed from the actor's forward pass inside the loss.
+
+    Zhou et al. 2016's CAM needs a global-average-pooled linear head, which the attention
+    policy does not have, so this is its generalisation Grad-CAM (Selvaraju et al. 2017):
+    the last convolution's feature maps ``F_k`` weighted by the spatial mean of
+    ``∂ |out| / ∂ F_k`` and rectified, ``ReLU(Σ_k w_k F_k)`` on the token grid — one extra
+    backward pass through the actor per update. The action is continuous, so the "class"
+    explained is the direction the actor chose (throttle or brake: the gradient of ``|out|``);
+    a sample whose map is all zero gets no guidance. The map is detached: it is a target.
+
+    Args:
+        encoder: the actor's :class:`~aegis.models.policy.AttentionEncoder` (a forward hook
+            on its ``conv`` keeps the features of the latest forward pass).
+        out_key: the actor output explained (``action_preact`` for TD3, ``loc`` for PPO: the
+            pre-tanh action, which a saturated tanh does not flatten).
+    """
+
+    def __init__(self, encoder: torch.nn.Module, *, out_key: NestedKey = "action_preact") -> None:
+        self.out_key = out_key
+        self._features: torch.Tensor | None = None
+        encoder.conv.register_forward_hook(self._keep)
+
+    def _keep(self, module, inputs, output: torch.Tensor) -> None:
+        self._features = output
+
+    def __call__(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """CAM maps ``(*batch, gh, gw)`` for the actor outputs in ``tensordict``."""
+        feat, out = self._features, tensordict.get(self.out_key)
+        if feat is None or not feat.requires_grad:
+            raise RuntimeError("CAMTarget needs the features of a forward pass with gradients")
+        (grad,) = torch.autograd.grad((out.detach().sign() * out).sum(), feat, retain_graph=True)
+        cam = F.relu((grad.mean((-2, -1), keepdim=True) * feat).sum(1)).detach()
+        lead = out.shape[:-1]
+        return cam.reshape(*lead, *cam.shape[-2:])
+
+
 class AttentionGuidanceLoss(LossModule):
-    """α·KL between human and machine attention, for the first ``active_updates`` updates.
+    """α·KL between a target attention map and the machine attention, for the first
+    ``active_updates`` updates.
+
+    The target comes from the guidance source: by default the map a transform attached to
+    each step (``human_attention``: learned human attention for AEGIS, random blobs for the
+    random-guided baseline), or a callable ``source(tensordict) → maps`` evaluated on the
+    actor's output (:class:`CAMTarget` for the CAM-guided baseline).
 
     The update counter is a buffer (saved in ``state_dict``); call :meth:`step` once per
     gradient update. Once the window is over the term is exactly zero and builds no graph.
@@ -62,6 +106,7 @@ class AttentionGuidanceLoss(LossModule):
         alpha: weight α (paper: 0.05).
         active_updates: number of gradient updates the guidance is active (paper: 500).
         direction: see :func:`attention_kl`.
+        source: callable target source (``None``: read ``human_attention``).
     """
 
     @dataclass
@@ -85,6 +130,7 @@ class AttentionGuidanceLoss(LossModule):
         alpha: float = 0.05,
         active_updates: int = 500,
         direction: Literal["human_machine", "machine_human"] = "human_machine",
+        source: CAMTarget | None = None,
     ) -> None:
         super().__init__()
         if alpha < 0:
@@ -98,6 +144,7 @@ class AttentionGuidanceLoss(LossModule):
         self.alpha = float(alpha)
         self.active_updates = int(active_updates)
         self.direction = direction
+        self.source = source
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
 
     @property
@@ -114,7 +161,10 @@ class AttentionGuidanceLoss(LossModule):
         if not self.active:
             zero = torch.zeros((), device=machine.device)
             return TensorDict({"loss_attention": zero, "kl_attention": zero.clone()}, [])
-        human = tensordict.get(self.tensor_keys.human_attention)
+        if self.source is not None:
+            human = self.source(tensordict)
+        else:
+            human = tensordict.get(self.tensor_keys.human_attention)
         kl = attention_kl(human, machine, self.direction).mean()
         return TensorDict({"loss_attention": self.alpha * kl, "kl_attention": kl.detach()}, [])
 

@@ -209,9 +209,6 @@ def validate(cfg: dict[str, Any]) -> None:
 
     if cfg["method"] not in METHODS:
         raise ValueError(f"unknown method {cfg['method']!r}; valid: {list(METHODS)}")
-    if cfg["method"] == "cam":
-        usable = [m for m in METHODS if m != "cam"]
-        raise ValueError(f"method 'cam' (CAM-guided) is not implemented yet; usable: {usable}")
     if cfg["env"]["scenario"] not in SCENARIOS:
         raise ValueError(
             f"unknown scenario {cfg['env']['scenario']!r}; valid scenarios: {sorted(SCENARIOS)}"

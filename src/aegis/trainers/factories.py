@@ -16,7 +16,7 @@ from torchrl.modules import (
 )
 
 from aegis.envs.torchrl_env import AegisEnv
-from aegis.losses import AttentionGuidanceLoss, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
+from aegis.losses import AttentionGuidanceLoss, CAMTarget, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
 from aegis.models import (
     AttentionPolicy,
     PPOPolicyHead,
@@ -26,7 +26,7 @@ from aegis.models import (
     mlp,
 )
 from aegis.models.exploration import ExpertWarmup
-from aegis.models.policy import grid_shape
+from aegis.models.policy import AttentionEncoder, grid_shape
 from aegis.trainers.replay import FrameStackReplay
 
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
@@ -118,21 +118,33 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
     return actor, critic, explore
 
 
-def make_aux_losses(cfg: dict[str, Any]) -> tuple[AttentionGuidanceLoss | None, TTCLoss | None]:
+def make_aux_losses(
+    cfg: dict[str, Any], actor: torch.nn.Module
+) -> tuple[AttentionGuidanceLoss | None, TTCLoss | None]:
+    """The guidance term with the method's target source (AEGIS: learned human attention,
+    random: random blobs — both attached by a transform; CAM: :class:`CAMTarget` of
+    ``actor``'s encoder) and the TTC term."""
     lc, method = cfg["loss"], cfg["method"]
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; valid: {list(METHODS)}")
     guidance = None
     if method in ("aegis", "cam", "random") and lc["alpha"] > 0:
+        source = None
+        if method == "cam":
+            encoder = next(m for m in actor.modules() if isinstance(m, AttentionEncoder))
+            source = CAMTarget(encoder, out_key="action_preact" if cfg["algo"] == "td3" else "loc")
         guidance = AttentionGuidanceLoss(
-            alpha=lc["alpha"], active_updates=lc["guidance_updates"], direction=lc["kl_direction"]
+            alpha=lc["alpha"],
+            active_updates=lc["guidance_updates"],
+            direction=lc["kl_direction"],
+            source=source,
         )
     ttc = TTCLoss(beta=lc["beta"]) if lc["beta"] > 0 else None
     return guidance, ttc
 
 
 def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3Loss:
-    guidance, ttc = make_aux_losses(cfg)
+    guidance, ttc = make_aux_losses(cfg, actor)
     shared = cfg["network"].get("shared_critic_encoder", False)
     loss = GuidedTD3Loss(
         actor,
@@ -180,7 +192,7 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
 
 
 def make_ppo_loss(cfg: dict[str, Any], actor, critic) -> GuidedPPOLoss:
-    guidance, ttc = make_aux_losses(cfg)
+    guidance, ttc = make_aux_losses(cfg, actor)
     lc = cfg["loss"]
     loss = GuidedPPOLoss(
         actor,

@@ -70,23 +70,16 @@ class EpisodeStats:
 
 
 def attention_transform(cfg: dict[str, Any]) -> AttentionMapTransform | None:
-    """The target-map transform for the method (None for Vanilla / BC)."""
+    """The target-map transform for the method (None for Vanilla, BC and CAM)."""
     method = cfg["method"]
     grid = tuple(cfg["attention"]["grid"] or machine_grid(cfg))
     if method == "random":
         return RandomAttention(grid=grid, seed=cfg["seed"])
-    if method in ("aegis", "cam"):
-        try:
-            from aegis import attention
-        except ImportError as err:
-            raise RuntimeError(
-                f"method {method!r} needs the learned human-attention network "
-                "(aegis.attention), which this version does not ship yet; "
-                "use --method vanilla or --method random"
-            ) from err
-        cls = attention.HumanAttention if method == "aegis" else attention.CAMAttention
-        return cls(grid=grid, frames=cfg["env"]["frames"])
-    return None
+    if method == "aegis":
+        from aegis.attention import HumanAttention
+
+        return HumanAttention(grid=grid, frames=cfg["env"]["frames"])
+    return None  # Vanilla, BC; CAM's target is computed in the loss (CAMTarget)
 
 
 def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTransform | None:

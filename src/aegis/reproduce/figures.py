@@ -1,0 +1,88 @@
+"""Figures as PNG and SVG (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+COLOURS = {
+    "aegis": "tab:red",
+    "bc": "tab:green",
+    "vanilla": "tab:blue",
+    "human": "tab:gray",
+    "cam": "tab:orange",
+    "random": "tab:purple",
+}
+
+
+def save(fig, base: Path) -> list[Path]:
+    base = Path(base)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    paths = [base.with_name(base.name + ext) for ext in (".png", ".svg")]
+    for p in paths:
+        fig.savefig(p, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def focus_bars(
+    shares: dict[str, dict[str, dict[str, float]]], classes: list[str], base: Path
+) -> list[Path]:
+    """Grouped bars: per scenario, the share of each class in each method's focus mask."""
+    fig, axes = plt.subplots(1, len(shares), figsize=(6 * len(shares), 3.5), squeeze=False)
+    for ax, (sc, by_m) in zip(axes[0], shares.items(), strict=True):
+        width = 0.8 / max(len(by_m), 1)
+        for i, (m, v) in enumerate(by_m.items()):
+            xs = [j + i * width for j in range(len(classes))]
+            ax.bar(xs, [100 * v.get(c, 0.0) for c in classes], width, label=m, color=COLOURS.get(m))
+        ax.set_xticks([j + 0.4 - width / 2 for j in range(len(classes))], classes, rotation=30)
+        ax.set_ylabel("share of the focus mask [%]")
+        ax.set_title(sc)
+        ax.legend(fontsize=8)
+    return save(fig, base)
+
+
+def cc_reward_scatter(
+    points: dict[str, dict[str, list[tuple[float, float]]]], base: Path
+) -> list[Path]:
+    """One panel per scenario: each model's test return (x) against its CC (y)."""
+    fig, axes = plt.subplots(1, len(points), figsize=(5 * len(points), 3.5), squeeze=False)
+    for ax, (sc, by_m) in zip(axes[0], points.items(), strict=True):
+        for m, ps in by_m.items():
+            if ps:
+                xs, ys = zip(*ps, strict=True)
+                ax.scatter(xs, ys, label=m, color=COLOURS.get(m))
+        ax.set_xlabel("return (test town, free action)")
+        ax.set_ylabel("CC with learned human attention")
+        ax.set_title(sc)
+        ax.legend(fontsize=8)
+    return save(fig, base)
+
+
+def training_curves(curves: dict[str, dict[str, dict]], base: Path) -> list[Path]:
+    """Eval return and success vs training episodes, mean and 95 % CI band per method."""
+    fig, axes = plt.subplots(2, len(curves), figsize=(5 * len(curves), 6), squeeze=False)
+    for col, (sc, by_m) in enumerate(curves.items()):
+        for row, key in enumerate(("return", "success")):
+            ax = axes[row][col]
+            for m, c in by_m.items():
+                if len(c["episodes"]):
+                    ax.plot(
+                        c["episodes"], c[f"{key}_mean"], label=m, color=COLOURS.get(m), marker="o"
+                    )
+                    ax.fill_between(
+                        c["episodes"],
+                        c[f"{key}_low"],
+                        c[f"{key}_high"],
+                        alpha=0.2,
+                        color=COLOURS.get(m),
+                    )
+            ax.set_xlabel("training episodes")
+            ax.set_ylabel(f"eval {key} (train town)")
+            ax.set_title(sc)
+            ax.legend(fontsize=8)
+    return save(fig, base)
