@@ -38,7 +38,7 @@ def test_changes_grow_with_the_level_and_stay_plausible():
 
 
 def test_transform_corrupts_every_camera_frame_and_validates():
-    t = MaskCorruption(level=0.4, seed=0)
+    t = MaskCorruption(level=0.4, seed=0).to("cpu")  # a Module: must survive .to()
     px = torch.from_numpy(np.stack([_frame()] * 3))
     td = t(TensorDict({"pixels": px.clone()}, []))
     assert td["pixels"].dtype == torch.uint8 and td["pixels"].shape == px.shape

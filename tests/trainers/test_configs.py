@@ -181,13 +181,15 @@ def test_a_built_wheel_ships_the_configs(tmp_path: Path):
     assert out.stdout.strip() == str(expect)
 
 
-def test_cam_is_refused_with_one_line(capsys):
+def test_cam_resolves_and_an_unknown_method_is_refused_with_one_line(capsys):
     from aegis.trainers.common import parse_cli
 
+    cfg, _ = parse_cli("td3", ["--scenario", "left_turn", "--method", "cam"], "test")
+    assert cfg["method"] == "cam"
     with pytest.raises(SystemExit):
-        parse_cli("td3", ["--scenario", "left_turn", "--method", "cam"], "test")
+        parse_cli("td3", ["--scenario", "left_turn", "--method", "gradcam"], "test")
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "'cam' (CAM-guided) is not implemented yet" in err and "aegis" in err
+    assert "unknown method 'gradcam'" in err and "cam" in err
 
 
 def test_ppo_policy_and_value_share_one_trunk():

@@ -90,7 +90,7 @@ class MaskCorruption(Transform):
         self.level = float(level)
         self.rng = np.random.default_rng(seed)
 
-    def _apply(self, td: TensorDictBase) -> TensorDictBase:
+    def _corrupt(self, td: TensorDictBase) -> TensorDictBase:
         if self.level == 0:
             return td
         for key in self.in_keys:
@@ -104,10 +104,10 @@ class MaskCorruption(Transform):
         return td
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        return self._apply(next_tensordict)
+        return self._corrupt(next_tensordict)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase):
-        return self._apply(tensordict_reset)
+        return self._corrupt(tensordict_reset)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        return self._apply(tensordict)
+        return self._corrupt(tensordict)

@@ -23,6 +23,7 @@ def save(fig, base: Path) -> list[Path]:
     base = Path(base)
     base.parent.mkdir(parents=True, exist_ok=True)
     paths = [base.with_name(base.name + ext) for ext in (".png", ".svg")]
+    fig.tight_layout()
     for p in paths:
         fig.savefig(p, dpi=120, bbox_inches="tight")
     plt.close(fig)

@@ -32,7 +32,7 @@ class Budget:
     """How much each run and evaluation gets."""
 
     name: str
-    td3_frames: int
+    td3_frames: dict[str, int]  # per scenario
     ppo_frames: int
     episodes: int
     seeds: int
@@ -45,7 +45,7 @@ BUDGETS = {
     # minutes on 2 cores: every code path, numbers that mean nothing
     "smoke": Budget(
         "smoke",
-        td3_frames=200,
+        td3_frames={"car_following": 200, "left_turn": 200},
         ppo_frames=128,
         episodes=2,
         seeds=1,
@@ -69,10 +69,12 @@ BUDGETS = {
             "logger.backend=none",
         ),
     ),
-    # the README's main-job budget for TD3; PPO at its YAML's 200,000 frames (~1.5 h a run)
+    # TD3: the README main job's 8,000 decisions for the left turn; car following its YAML's
+    # 16,000 (8,000 of scripted warm-up and the clone, then 8,000 of TD3); PPO at its YAML's
+    # 200,000 decisions (~1.5 h a run here)
     "full": Budget(
         "full",
-        td3_frames=8000,
+        td3_frames={"car_following": 16_000, "left_turn": 8_000},
         ppo_frames=200_000,
         episodes=10,
         seeds=5,
@@ -93,7 +95,8 @@ class Context:
 
     def td3(self, scenario: str, method: str, seed: int, *extra: str) -> RunSpec:
         b = self.budget
-        return RunSpec("td3", scenario, method, seed, b.td3_frames, (*b.td3_overrides, *extra))
+        frames = b.td3_frames[scenario]
+        return RunSpec("td3", scenario, method, seed, frames, (*b.td3_overrides, *extra))
 
     def ppo(self, scenario: str, method: str, seed: int) -> RunSpec:
         b = self.budget
@@ -209,7 +212,11 @@ def _train_test_drop(ctx: Context) -> list[Path]:
             rows.append([m, stats.cell(tr), stats.cell(te), f"{tr['mean'] - te['mean']:+.2f}"])
             recs += [_record(m, "train", tr), _record(m, "test", te)]
         paths += stats.write_table(
-            ctx.out / f"train_test_drop_{sc}", header, rows, records=recs, note=_note(ctx)
+            ctx.out / f"train_test_drop_{sc}",
+            header,
+            rows,
+            records=recs,
+            note=_note(ctx, where="train town and unseen test town"),
         )
     return paths
 
@@ -323,7 +330,8 @@ def _cc_reward(ctx: Context) -> list[Path]:
         ctx.out / "cc_reward",
         header,
         rows,
-        note=_note(ctx) + " Reward: free action, test town; CC: fixed action.",
+        note=_note(ctx, cells=False)
+        + " Reward: free action; CC: fixed action; one point per model.",
     )
     paths += figures.cc_reward_scatter(points, ctx.out / "cc_reward")
     return paths
@@ -402,8 +410,8 @@ def _curves(ctx: Context) -> list[Path]:
         ctx.out / "training_curves",
         header,
         rows,
-        note=_note(ctx)
-        + " Curves: periodic train-town evaluations, mean ± 95 % bootstrap CI over seeds.",
+        note=_note(ctx, where="train town (periodic evaluations)", cells=False)
+        + " Curves: mean ± 95 % bootstrap CI over seeds.",
     )
     paths += figures.training_curves(curves, ctx.out / "training_curves")
     return paths
@@ -424,12 +432,14 @@ def ctx_video_name(scenario: str) -> str:
     return f"attention_video{'_dos' if scenario in DOS else ''}_{scenario}"
 
 
-def _note(ctx: Context, *, fixed: bool = False) -> str:
+def _note(
+    ctx: Context, *, fixed: bool = False, where: str = "unseen test town", cells: bool = True
+) -> str:
     setting = f"fixed action {FIXED_ACTION}" if fixed else "free action"
-    return (
-        f"Budget {ctx.budget.name}, seeds {ctx.seeds}; unseen test town, {setting}. "
-        "Cells: mean ± std over seeds [95 % bootstrap CI of the mean]."
-    )
+    note = f"Budget {ctx.budget.name}, seeds {ctx.seeds}; {where}, {setting}."
+    if cells:
+        note += " Cells: mean ± std over seeds [95 % bootstrap CI of the mean]."
+    return note
 
 
 def _plan_free(**kw):

@@ -129,6 +129,12 @@ def _trace(rec: dict[str, Any], t: int, width: int, height: int = 90) -> np.ndar
     return img
 
 
+def _pad16(img: np.ndarray) -> np.ndarray:
+    """Pad to multiples of 16 px (H.264 macro blocks) instead of letting the encoder resize."""
+    h, w = img.shape[:2]
+    return np.pad(img, ((0, -h % 16), (0, -w % 16), (0, 0)))
+
+
 def write(rec: dict[str, Any], base: Path, *, fps: float = 2.5, keyframes: int = 4) -> list[Path]:
     """``base.mp4`` (H.264, plays in a browser) and ``base.png``: ``keyframes`` evenly spaced
     frames stacked, like the paper's t1 … t4 figure."""
@@ -136,7 +142,7 @@ def write(rec: dict[str, Any], base: Path, *, fps: float = 2.5, keyframes: int =
 
     base = Path(base)
     base.parent.mkdir(parents=True, exist_ok=True)
-    frames = [compose(rec, t) for t in range(len(rec["frames"]))]
+    frames = [_pad16(compose(rec, t)) for t in range(len(rec["frames"]))]
     mp4 = base.with_name(base.name + ".mp4")
     with imageio.get_writer(mp4, fps=fps, codec="libx264", macro_block_size=8, quality=7) as w:
         for f in frames:
