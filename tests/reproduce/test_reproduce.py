@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from aegis.reproduce import stats
+from aegis.reproduce.budget import BUDGETS, Context
 from aegis.reproduce.grid import EvalSpec, RunSpec, execute
-from aegis.reproduce.targets import BUDGETS, TARGETS, Context, plan
+from aegis.reproduce.targets import TARGETS, plan
 
 PAPER_RESULTS = {  # every result the issue names, by target
     "free_action_table",

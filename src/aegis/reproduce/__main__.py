@@ -12,9 +12,10 @@ import sys
 import time
 from pathlib import Path
 
+from aegis.reproduce.budget import BUDGETS, Context
 from aegis.reproduce.grid import execute
 from aegis.reproduce.report import write_report
-from aegis.reproduce.targets import BUDGETS, TARGETS, Context, plan
+from aegis.reproduce.targets import TARGETS, plan
 from aegis.trainers.common import atomic_write_text, git_hash
 
 log = logging.getLogger("aegis.reproduce")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from aegis.reproduce.targets import TARGETS, Context
+from aegis.reproduce.budget import Context
+from aegis.reproduce.targets import TARGETS
 from aegis.trainers.common import atomic_write_text
 
 STYLE = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}
