@@ -69,49 +69,16 @@ def attention_metrics(rollout, *, grid: tuple[int, int], cameras: int) -> dict[s
     return out
 
 
-def evaluate_policy(
-    cfg: dict[str, Any],
-    actor,
-    *,
-    town: str,
-    episodes: int,
-    fixed_action: float | None = None,
-    attention: bool = True,
-    corruption: float = 0.0,
-    seed: int | None = None,
-) -> dict[str, Any]:
+def evaluate_policy(cfg: dict[str, Any], actor, *, attention: bool = True, **setting) -> dict:
     """Deterministic episodes of ``actor`` (a TensorDictModule writing ``action`` and
-    ``machine_attention``) in ``town``; returns ``{"episodes": [...], "mean": {...},
-    "focus": {...}, "human_focus": {...}, "seconds": s}``.
-
-    Args:
-        cfg: the run's resolved config.
-        town: ``"train"`` or ``"test"``.
-        episodes: episodes to drive (ignored in a DOS test town: its 20 evaluation cases).
-        fixed_action: drive with this constant action instead of the policy's (the paper's
-            fixed-action setting, throttle 0.6): the attention is then compared on the same
-            frames for every method.
-        attention: also compute the attention statistics (renders the 72×128 frames and runs
-            the human-attention network each step).
-        corruption: degrade the segmentation masks at this level
-            (:class:`~aegis.envs.corruption.MaskCorruption`, seeded like the env).
-        seed: env seed (default: the run's seed + 10,000 in the test town, + 20,000 in the
-            train town, so no evaluation replays a training episode's seed).
-    """
+    ``machine_attention``; ``setting``: town, episodes, fixed action, corruption, seed — see
+    :func:`rollouts`); returns ``{"episodes": [...], "mean": {...}, "focus": {...},
+    "human_focus": {...}, "seconds": s}``. ``attention`` also computes the attention
+    statistics (renders the 72×128 frames and runs the human-attention network each step)."""
     t0 = time.perf_counter()
     grid, cameras = machine_grid(cfg), n_cameras(cfg["env"]["scenario"])
     rows: list[dict[str, Any]] = []
-    episodes_of = rollouts(
-        cfg,
-        actor,
-        town=town,
-        episodes=episodes,
-        fixed_action=fixed_action,
-        attention=attention,
-        corruption=corruption,
-        seed=seed,
-    )
-    for case, r in episodes_of:
+    for case, r in rollouts(cfg, actor, attention=attention, **setting):
         row: dict[str, Any] = {"case": case, **episode_metrics(r)}
         if attention:
             row.update(attention_metrics(r, grid=grid, cameras=cameras))
@@ -130,8 +97,22 @@ def rollouts(
     corruption: float = 0.0,
     seed: int | None = None,
 ) -> Iterator[tuple[int | None, TensorDictBase]]:
-    """The evaluation episodes of :func:`evaluate_policy` as ``(DOS case or None, rollout)``
-    pairs; the env is opened here and closed when the iteration ends."""
+    """The evaluation episodes as ``(DOS case or None, rollout)`` pairs; the env is opened
+    here and closed when the iteration ends.
+
+    Args:
+        cfg: the run's resolved config.
+        town: ``"train"`` or ``"test"``.
+        episodes: episodes to drive (ignored in a DOS test town: its 20 evaluation cases).
+        fixed_action: drive with this constant action instead of the policy's (the paper's
+            fixed-action setting, throttle 0.6): every method then sees the same frames; the
+            policy's own action is still recorded.
+        attention: render the 72×128 frames and attach ``human_attention``.
+        corruption: degrade the segmentation masks at this level
+            (:class:`~aegis.envs.corruption.MaskCorruption`, seeded like the env).
+        seed: env seed (default: the run's seed + 10,000 in the test town, + 20,000 in the
+            train town, so no evaluation replays a training episode's seed).
+    """
     if town not in ("train", "test"):
         raise ValueError(f"town must be 'train' or 'test', got {town!r}")
     dos = cfg["env"]["scenario"].startswith("dos")

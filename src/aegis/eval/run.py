@@ -59,28 +59,13 @@ def _action_spec():
     return Bounded(-1.0, 1.0, (1,), dtype=torch.float32)
 
 
-def evaluate_run(
-    run: Path,
-    *,
-    town: str = "test",
-    episodes: int = 10,
-    fixed_action: float | None = None,
-    attention: bool = True,
-    corruption: float = 0.0,
-) -> dict[str, Any]:
-    """:func:`~aegis.eval.evaluate_policy` of the run's kept actor, with the run's identity."""
+def evaluate_run(run: Path, *, town: str = "test", **setting) -> dict[str, Any]:
+    """:func:`~aegis.eval.evaluate_policy` of the run's kept actor (``setting``: episodes,
+    fixed action, attention, corruption), with the run's identity."""
     cfg, actor, meta = load_actor(run)
-    res = evaluate_policy(
-        cfg,
-        actor,
-        town=town,
-        episodes=episodes,
-        fixed_action=fixed_action,
-        attention=attention,
-        corruption=corruption,
-    )
-    res["corruption"] = corruption
-    return report(cfg, res, run=run, town=town, fixed_action=fixed_action, kept=meta)
+    res = evaluate_policy(cfg, actor, town=town, **setting)
+    res["corruption"] = setting.get("corruption", 0.0)
+    return report(cfg, res, run=run, town=town, fixed_action=setting.get("fixed_action"), kept=meta)
 
 
 def report(
