@@ -178,7 +178,7 @@ class GuidedTD3Loss(TD3Loss):
 
     def _demo_terms(self, tensordict, td, q1, q_demo) -> dict[str, torch.Tensor]:
         keep = tensordict.get("demo").reshape(q1.shape)
-        if self.demo_all:
+        if self.demo_all:  # every transition carries the scripted driver's label
             keep = torch.ones_like(keep)
         if self.demo_q_filter:
             keep = keep & (q_demo.detach() > q1.detach())

@@ -99,7 +99,6 @@ def evaluate(
     """
     out = collections.defaultdict(float)
     t0 = time.perf_counter()
-    steps = 0
     was_on = att is not None and att.enabled
     if was_on:
         att.enabled = False
@@ -108,12 +107,11 @@ def evaluate(
             r = env.rollout(max_steps, policy, break_when_any_done=True)
             for k, v in episode_metrics(r).items():
                 out[k] += v
-            steps += r.numel()
     if was_on:
         att.enabled = True
     res = {k: v / episodes for k, v in out.items()}
     res["seconds"] = time.perf_counter() - t0
-    res["steps"] = steps
+    res["steps"] = int(out["steps"])  # the total, as before (episode_metrics counts them)
     return res
 
 
