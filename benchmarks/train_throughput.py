@@ -10,8 +10,9 @@ Q1 only), and ``torch.compile`` (with ``--compile``). Part 2 runs a short real t
 (TD3 on the left turn, AEGIS by default, one update per frame) and prints the share of
 wall-clock spent collecting (env + policy), in the attention network, and in updates.
 Part 3 times a PPO minibatch on DOS (three cameras: a 7×56 token grid) with the policy and the
-value network on separate encoders (the earlier layout) and on one shared trunk (the
-trainer's), and what a 200,000-frame run's updates cost at the shipped epochs.
+value network on separate encoders (the earliest layout), on one shared trunk that the loss
+runs twice (policy, then value), and on one trunk pass per minibatch (the trainer's), and what
+a 200,000-frame run's updates cost at the shipped epochs.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.objectives import SoftUpdate, TD3Loss
 
+from aegis.losses import GuidedPPOLoss
 from aegis.trainers.config import load_config
 from aegis.trainers.factories import (
     make_ppo_loss,
@@ -114,15 +116,30 @@ def updates_per_second(
     return n / (time.perf_counter() - t)
 
 
-def ppo_seconds_per_minibatch(threads: int, n: int, *, shared: bool, minibatch: int = 64) -> float:
-    """Seconds per PPO minibatch update (DOS1, three cameras)."""
+def ppo_seconds_per_minibatch(threads: int, n: int, *, layout: str, minibatch: int = 64) -> float:
+    """Seconds per PPO minibatch update (DOS1, three cameras). ``layout``: ``separate`` (the
+    value network on an encoder of its own), ``twice`` (one shared trunk, run by the policy
+    and again by the value term), ``once`` (the trainer's: the value head reads the policy
+    pass's features)."""
     torch.set_num_threads(threads)
     cfg = load_config("ppo", scenario="dos1", overrides=[("method", "vanilla")])
     spec = Bounded(-1.0, 1.0, (1,))
     actor, critic = make_ppo_modules(cfg, spec)
-    if not shared:  # the value network on an encoder of its own, as before
-        critic = copy.deepcopy(critic)
-    loss = make_ppo_loss(cfg, actor, critic)
+    if layout == "once":
+        loss = make_ppo_loss(cfg, actor, critic)
+    else:
+        value = copy.deepcopy(critic) if layout == "separate" else critic
+        lc = cfg["loss"]
+        loss = GuidedPPOLoss(
+            actor,
+            value,
+            guidance=None,
+            ttc=None,
+            clip_epsilon=lc["clip"],
+            critic_coeff=lc["value_coef"],
+            entropy_coeff=lc["entropy_coef"],
+            normalize_advantage=True,
+        )
     opt = torch.optim.Adam(loss.parameters(), 3e-4)
     b = minibatch
     td = TensorDict(
@@ -238,14 +255,14 @@ def main() -> None:
         f"a {total:,}-frame run is {per_run:,.0f} minibatch updates\n"
     )
     print(f"{'':48s} {'s/minibatch':>12s} {'run [h]':>8s} {'speed-up':>9s}")
+    layouts = {
+        "separate": "separate encoders",
+        "twice": "shared trunk, run twice",
+        "once": "shared trunk, run once (trainer)",
+    }
     prow = [
-        (
-            f"separate encoders, {t} thread{'s' * (t > 1)}",
-            ppo_seconds_per_minibatch(t, 5, shared=False),
-        )
-        for t in (1, 2)
-    ] + [
-        (f"shared trunk, {t} thread{'s' * (t > 1)}", ppo_seconds_per_minibatch(t, 5, shared=True))
+        (f"{name}, {t} thread{'s' * (t > 1)}", ppo_seconds_per_minibatch(t, 5, layout=key))
+        for key, name in layouts.items()
         for t in (1, 2)
     ]
     for name, sec in prow:

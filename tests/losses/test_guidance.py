@@ -401,3 +401,89 @@ def test_cam_method_runs_for_ppo():
     actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
     loss = make_ppo_loss(cfg, actor, critic)
     assert isinstance(loss.guidance.source, CAMTarget) and loss.guidance.source.out_key == "loc"
+
+
+def _ppo_demo_loss(weight: float):
+    from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
+
+    cfg = {
+        **CFG,
+        "method": "vanilla",
+        "algo": "ppo",
+        "loss": {
+            **CFG["loss"],
+            "alpha": 0.0,
+            "beta": 0.0,
+            "clip": 0.2,
+            "entropy_coef": 0.0,
+            "value_coef": 0.5,
+            "gae_lambda": 0.95,
+            "demo_bc": weight,
+        },
+    }
+    actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
+    loss = make_ppo_loss(cfg, actor, critic)
+    loss.gae = make_gae(cfg, critic)  # kept beside the loss for the tests' batches
+    return actor, critic, loss
+
+
+def _ppo_batch(actor, loss, b=6):
+    td = _batch(b)
+    td.set("expert_action", torch.rand(b, 1) * 2 - 1)
+    with torch.no_grad():
+        actor(td)  # action + its log-probability, as the collector writes them
+        loss.gae(td)
+    return td
+
+
+def test_ppo_demo_term_by_hand_and_gradients():
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.manual_seed(0)
+    actor, _, loss = _ppo_demo_loss(2.0)
+    td = _ppo_batch(actor, loss)
+    out = loss(td)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mu = actor(td.select("pixels").clone())["action"]
+    want = 2.0 * (mu - td["expert_action"]).pow(2).sum(-1).mean()
+    assert torch.allclose(out["loss_demo"], want, atol=1e-6)
+    assert torch.allclose(out["demo_mse"], want / 2, atol=1e-6)
+    # the term trains the policy (head and shared trunk), never the value head
+    loss.zero_grad()
+    out["loss_demo"].backward()
+    heads = dict(loss.named_parameters())
+    pol = [p for k, p in heads.items() if "actor" in k and p.grad is not None]
+    assert pol and any(p.grad.abs().sum() > 0 for p in pol)
+    val = [p for k, p in heads.items() if "critic" in k and "module.1" in k]
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in val)
+
+
+def test_ppo_demo_term_off_and_missing_labels():
+    torch.manual_seed(0)
+    actor, _, loss = _ppo_demo_loss(0.0)
+    td = _ppo_batch(actor, loss)
+    out = loss(td.exclude("expert_action"))
+    assert out["loss_demo"] == 0
+    actor, _, loss = _ppo_demo_loss(1.0)
+    td = _ppo_batch(actor, loss)
+    with pytest.raises(KeyError, match="expert_action"):
+        loss(td.exclude("expert_action"))
+    with pytest.raises(ValueError, match="demo_bc"):
+        _ppo_demo_loss(-1.0)
+
+
+def test_ppo_loss_runs_the_shared_trunk_once_and_matches_the_full_value_operator():
+    torch.manual_seed(0)
+    actor, critic, loss = _ppo_demo_loss(1.0)
+    td = _ppo_batch(actor, loss)
+    trunk = actor.module[0]
+    calls = []
+    hook = trunk.register_forward_hook(lambda *a: calls.append(1))
+    out = loss(td.exclude("features"))  # whatever the collector left there is not read
+    hook.remove()
+    assert len(calls) == 1
+    # the value term is the one the whole value operator (trunk + head) gives
+    with torch.no_grad():
+        v = critic(td.select("pixels").clone())["state_value"]
+    want = 0.5 * torch.nn.functional.smooth_l1_loss(v, td["value_target"])  # TorchRL's default
+    assert torch.allclose(out["loss_critic"], want, rtol=1e-5)

@@ -10,19 +10,30 @@ from aegis.losses.guidance import AttentionGuidanceLoss, TTCLoss
 
 
 class GuidedPPOLoss(ClipPPOLoss):
-    """:class:`~torchrl.objectives.ClipPPOLoss` + ``loss_attention`` + ``loss_ttc``.
+    """:class:`~torchrl.objectives.ClipPPOLoss` + ``loss_attention`` + ``loss_ttc`` +
+    ``loss_demo``.
 
-    The auxiliary terms re-run the actor's parameter module under the loss's functional
-    actor parameters (``ClipPPOLoss`` keeps its actor outputs inside a private clone). That
-    extra forward pass only happens while a term is active: after the 500-update guidance
-    window, with β = 0 (the paper's PPO setting) the loss costs what ClipPPOLoss costs.
+    One trunk pass per minibatch: the auxiliary terms read what the objective's own actor
+    pass wrote (``machine_attention``, ``ttc_pred``, the distribution), kept by the
+    :meth:`_get_cur_log_prob` hook TorchRL offers for this; and with a ``critic_network``
+    that is only the value head (reading ``features``), the value term reads the features of
+    that same pass. The advantages then come from a GAE module over the whole value
+    operator, outside the loss (TorchRL's sota PPO layout; ``make_ppo_loss`` /
+    ``make_gae``).
 
     Args:
         actor_network: probabilistic actor whose module also writes ``machine_attention`` and
             ``ttc_pred``.
-        critic_network: value network.
+        critic_network: value network; the value head alone (in key ``features``) when the
+            policy and value share a trunk.
         guidance: the attention term (``None`` = Vanilla).
         ttc: the TTC term (``None`` = off).
+        demo_bc: weight of ``loss_demo``: the squared distance between the policy's
+            deterministic action (the distribution's ``deterministic_sample``, tanh of the
+            mean) and ``expert_action``, the scripted driver's action on the same state,
+            averaged over the minibatch. The collector's states are the learner's own, so this
+            is DAgger-style imitation beside the PPO objective (the TD3 loss's ``demo_all``);
+            0 = off (the paper's PPO).
         **kwargs: :class:`ClipPPOLoss` keyword arguments.
     """
 
@@ -33,13 +44,30 @@ class GuidedPPOLoss(ClipPPOLoss):
         *,
         guidance: AttentionGuidanceLoss | None,
         ttc: TTCLoss | None,
+        demo_bc: float = 0.0,
         **kwargs,
     ) -> None:
+        if demo_bc < 0:
+            raise ValueError(f"demo_bc must be >= 0, got {demo_bc!r}")
         super().__init__(actor_network, critic_network, **kwargs)
         self.guidance = guidance
         self.ttc = ttc
+        self.demo_bc = float(demo_bc)
+        self._actor_pass: tuple[TensorDictBase, torch.distributions.Distribution] | None = None
+
+    def _get_cur_log_prob(self, tensordict: TensorDictBase, params=None):
+        """ClipPPOLoss's actor pass; the current policy's (``params`` None, not a proximal
+        one) outputs and distribution are kept for the auxiliary terms."""
+        log_prob, dist, is_composite = super()._get_cur_log_prob(tensordict, params=params)
+        if params is None:
+            self._actor_pass = (tensordict, dist)
+        return log_prob, dist, is_composite
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        d_on = self.demo_bc > 0
+        if d_on and "expert_action" not in tensordict.keys():
+            raise KeyError("demo_bc > 0 needs 'expert_action' in the batch (env expert=True)")
+        self._actor_pass = None
         out = super().forward(tensordict)
         device = out["loss_objective"].device
         zero = torch.zeros((), device=device)
@@ -50,22 +78,19 @@ class GuidedPPOLoss(ClipPPOLoss):
             "kl_attention": zero.clone(),
             "loss_ttc": zero.clone(),
             "mse_ttc": zero.clone(),
+            "loss_demo": zero.clone(),
+            "demo_mse": zero.clone(),
         }
-        if g_on or t_on:
-            keys = list(self.actor_network.in_keys)
-            if g_on:
-                keys.append(self.guidance.tensor_keys.human_attention)
-            if t_on:
-                keys.append(self.ttc.tensor_keys.ttc)
-            td = tensordict.select(*keys, strict=False).clone(False)
-            with self.actor_network_params.to_module(
-                self.actor_network, preserve_module_state=False
-            ):
-                td = self.actor_network.get_dist_params(td)
-            if g_on:
-                terms.update(self.guidance(td).to_dict())
-            if t_on:
-                terms.update(self.ttc(td).to_dict())
+        td, dist = self._actor_pass
+        self._actor_pass = None
+        if g_on:
+            terms.update(self.guidance(td).to_dict())
+        if t_on:
+            terms.update(self.ttc(td).to_dict())
+        if d_on:
+            err = (dist.deterministic_sample - td.get("expert_action")).pow(2)
+            mse = err.sum(-1).mean()
+            terms.update(loss_demo=self.demo_bc * mse, demo_mse=mse.detach())
         for k, v in terms.items():
             out.set(k, v)
         return out

@@ -113,6 +113,9 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "clip": 0.2,
         "value_coef": 0.5,
         "entropy_coef": 0.0,
+        # DAgger-style imitation of the scripted driver on the collected states beside the
+        # PPO objective (GuidedPPOLoss.demo_bc); 0 = off (the paper's PPO)
+        "demo_bc": 0.0,
     },
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}

@@ -14,6 +14,7 @@ from torchrl.modules import (
     TanhNormal,
     ValueOperator,
 )
+from torchrl.objectives.value import GAE
 
 from aegis.envs.torchrl_env import AegisEnv
 from aegis.losses import AttentionGuidanceLoss, CAMTarget, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
@@ -57,7 +58,7 @@ def make_env(
         config=e.get("scenario_config") or None,
         fixed_action=fixed_action,
         attention=cfg["method"] == "aegis" if attention is None else attention,
-        expert=expert_warmup(cfg),
+        expert=expert_labels(cfg),
         action_repeat=e.get("action_repeat", 1),
     )
     return TransformedEnv(
@@ -67,6 +68,14 @@ def make_env(
             StepCounter(),
         ),
     )
+
+
+def expert_labels(cfg: dict[str, Any]) -> bool:
+    """Whether the env emits ``expert_action`` (the TD3 scripted warm-up, or PPO's
+    demonstration term)."""
+    if cfg["algo"] == "ppo":
+        return cfg["loss"].get("demo_bc", 0.0) > 0
+    return expert_warmup(cfg)
 
 
 def expert_warmup(cfg: dict[str, Any]) -> bool:
@@ -192,20 +201,28 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
 
 
 def make_ppo_loss(cfg: dict[str, Any], actor, critic) -> GuidedPPOLoss:
+    """The loss on the value head alone (``critic``'s last module, reading the ``features``
+    the loss's actor pass writes): one trunk pass per minibatch. Advantages: :func:`make_gae`."""
     guidance, ttc = make_aux_losses(cfg, actor)
     lc = cfg["loss"]
     loss = GuidedPPOLoss(
         actor,
-        critic,
+        critic.module[-1],
         guidance=guidance,
         ttc=ttc,
         clip_epsilon=lc["clip"],
         entropy_coeff=lc["entropy_coef"],
         critic_coeff=lc["value_coef"],
         normalize_advantage=True,
+        demo_bc=0.0 if cfg["method"] == "bc" else lc.get("demo_bc", 0.0),
     )
-    loss.make_value_estimator(gamma=lc["gamma"], lmbda=lc["gae_lambda"])
     return loss
+
+
+def make_gae(cfg: dict[str, Any], critic) -> GAE:
+    """GAE over the whole value operator (trunk + value head) with its live parameters."""
+    lc = cfg["loss"]
+    return GAE(gamma=lc["gamma"], lmbda=lc["gae_lambda"], value_network=critic)
 
 
 def machine_grid(cfg: dict[str, Any]) -> tuple[int, int]:

@@ -29,7 +29,13 @@ from aegis.trainers.common import (
     seed_everything,
     set_rng_state,
 )
-from aegis.trainers.factories import make_env, make_ppo_loss, make_ppo_modules, set_torch_threads
+from aegis.trainers.factories import (
+    make_env,
+    make_gae,
+    make_ppo_loss,
+    make_ppo_modules,
+    set_torch_threads,
+)
 from aegis.trainers.loop import (
     BestActor,
     EpisodeStats,
@@ -44,7 +50,14 @@ from aegis.trainers.loop import (
 
 log = logging.getLogger(__name__)
 
-_TERMS = ("loss_objective", "loss_critic", "loss_entropy", "loss_attention", "loss_ttc")
+_TERMS = (
+    "loss_objective",
+    "loss_critic",
+    "loss_entropy",
+    "loss_attention",
+    "loss_ttc",
+    "loss_demo",
+)
 
 
 def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
@@ -57,6 +70,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     att = add_attention(env, cfg)
     actor, critic = make_ppo_modules(cfg, env.action_spec)
     loss = make_ppo_loss(cfg, actor, critic)
+    gae = make_gae(cfg, critic)
     o = cfg["optim"]
     opt = torch.optim.Adam(loss.parameters(), lr=o["lr"])
     stats = EpisodeStats()
@@ -120,11 +134,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             stats.update(batch)
             t0 = time.perf_counter()
             with torch.no_grad():
-                loss.value_estimator(
-                    batch,
-                    params=loss.critic_network_params,
-                    target_params=loss.target_critic_network_params,
-                )
+                gae(batch)
             flat = batch.reshape(-1)
             metrics: dict[str, float] = {}
             for _ in range(o["epochs"]):
@@ -141,6 +151,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                         loss.guidance.step()
                     updates += 1
             metrics.update({f"losses/{k}": float(out[k].detach()) for k in _TERMS})
+            metrics["losses/demo_mse"] = float(out["demo_mse"])
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
