@@ -487,3 +487,22 @@ def test_ppo_loss_runs_the_shared_trunk_once_and_matches_the_full_value_operator
         v = critic(td.select("pixels").clone())["state_value"]
     want = 0.5 * torch.nn.functional.smooth_l1_loss(v, td["value_target"])  # TorchRL's default
     assert torch.allclose(out["loss_critic"], want, rtol=1e-5)
+
+
+def test_gae_sees_the_loss_parameters_after_a_step():
+    """The GAE module runs the value operator's own parameters: they must be the tensors the
+    optimiser steps through the loss (else advantages come from the initial network)."""
+    torch.manual_seed(0)
+    actor, critic, loss = _ppo_demo_loss(1.0)
+    td = _ppo_batch(actor, loss)
+    before = critic(td.select("pixels").clone())["state_value"].detach()
+    opt = torch.optim.SGD(loss.parameters(), lr=0.5)
+    out = loss(td)
+    (out["loss_critic"] + out["loss_objective"] + out["loss_demo"]).backward()
+    opt.step()
+    after = critic(td.select("pixels").clone())["state_value"].detach()
+    assert not torch.allclose(before, after)
+    with torch.no_grad():
+        again = loss(td.exclude("features"))
+    want = 0.5 * torch.nn.functional.smooth_l1_loss(after, td["value_target"])
+    assert torch.allclose(again["loss_critic"], want, rtol=1e-5)
