@@ -130,12 +130,15 @@ def test_ppo_entry_point(tmp_path):
             "--optim.epochs=1",
             "--optim.minibatch=32",
             "--eval.every_frames=1000",
+            "--loss.demo_bc=0.5",  # the env labels every state with the scripted driver's action
             *FAST,
         ]
     )
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
     assert ck["frames"] == 128 and ck["updates"] == 4
+    demo = (run / "metrics" / "scalars" / "losses" / "demo_mse.csv").read_text().split()
+    assert len(demo) == 2 and all(float(row.split(",")[1]) > 0 for row in demo)
     # DOS: the kept actor drove all 20 evaluation cases of the unseen town
     test = yaml.safe_load((run / "summary.yaml").read_text())["test"]
     assert test["kept_at_frames"] == 128
