@@ -91,3 +91,22 @@ def test_token_cells_sit_on_the_tokens_receptive_fields(cameras):
         m[0, 0, round((4 * i + 9.5) * 1.6 - 0.5), round((4 * j + 9.5) * 1.6 - 0.5)] = 1.0
         cells = token_cells(m, (gh, gw))[0, 0]
         assert cells.shape == (gh, gw) and int(cells.argmax()) == i * gw + j
+
+
+def test_ppo_trunk_speed_input_and_projection():
+    torch.manual_seed(0)
+    px = torch.randint(0, 28, (4, 9, 45, 80), dtype=torch.uint8)
+    raw = PPOTrunk(frames=3, n_cameras=3)
+    f, att = raw(px)
+    assert f.shape == (4, raw.out_features) and att.shape == (4, 7, 56)
+    trunk = PPOTrunk(frames=3, n_cameras=3, features=32, speed=True)
+    assert trunk.out_features == 33
+    slow, _ = trunk(px, torch.full((4, 1), 2.0))
+    fast, _ = trunk(px, torch.full((4, 1), 9.0))
+    assert slow.shape == (4, 33) and slow[:, :32].abs().max() <= 1  # LayerNorm → tanh
+    assert torch.equal(slow[:, :32], fast[:, :32])  # the image part ignores the speed
+    assert torch.allclose(fast[:, 32] - slow[:, 32], torch.full((4,), 0.7))  # speed / 10
+    with pytest.raises(ValueError, match="ego_speed"):
+        trunk(px)
+    with pytest.raises(ValueError, match="features"):
+        PPOTrunk(frames=3, n_cameras=3, features=-1)

@@ -23,6 +23,7 @@ from torch import nn
 from aegis.envs.classes import NUM_CLASSES
 
 TTC_RANGE = 5.0  # [s]
+SPEED_SCALE = 10.0  # [m/s]: the ego speed input is speed / SPEED_SCALE
 
 
 def grid_shape(height: int = 45, width: int = 80, n_cameras: int = 1) -> tuple[int, int]:
@@ -168,20 +169,40 @@ class AttentionPolicy(nn.Module):
 
 
 class PPOTrunk(nn.Module):
-    """PPO's shared observation trunk: ``pixels`` → ``(features, machine_attention)``.
+    """PPO's shared observation trunk: ``pixels`` [, ``ego_speed``] → ``(features,
+    machine_attention)``.
 
     The policy and the value head read the same features (Stable-Baselines3's and TorchRL's
     Atari PPO default, ``ActorValueOperator``): one encoder pass per minibatch instead of
-    two. TorchRL's GAE may ``vmap`` it, so the encoder keeps contiguous memory."""
+    two. TorchRL's GAE may ``vmap`` it, so the encoder keeps contiguous memory.
 
-    def __init__(self, **encoder) -> None:
+    Args:
+        features: > 0 passes the encoder output through Linear(features) → LayerNorm → tanh
+            (the DrQ-v2 trunk); 0 hands the raw encoder output (e.g. 4,704 values for three
+            cameras) to the heads.
+        speed: append the ego's speed [m/s] / 10 to the features: the policy then knows
+            how fast it goes, which three stacked semantic frames show only faintly.
+        **encoder: :class:`AttentionEncoder` arguments.
+    """
+
+    def __init__(self, *, features: int = 0, speed: bool = False, **encoder) -> None:
         super().__init__()
+        if features < 0:
+            raise ValueError(f"features must be >= 0, got {features!r}")
         self.encoder = AttentionEncoder(**{**encoder, "channels_last": False})
-        self.out_features = self.encoder.out_features
+        n = self.encoder.out_features
+        self.proj = _trunk(n, features) if features else nn.Identity()
+        self.speed = bool(speed)
+        self.out_features = (features or n) + int(self.speed)
 
-    def forward(self, pixels: torch.Tensor):
+    def forward(self, pixels: torch.Tensor, ego_speed: torch.Tensor | None = None):
         e, att, lead = self.encoder(pixels)
-        return e.reshape(*lead, -1), att.reshape(*lead, *att.shape[1:])
+        f = self.proj(e)
+        if self.speed:
+            if ego_speed is None:
+                raise ValueError("PPOTrunk(speed=True) needs ego_speed")
+            f = torch.cat([f, ego_speed.reshape(-1, 1).to(f.dtype) / SPEED_SCALE], dim=-1)
+        return f.reshape(*lead, -1), att.reshape(*lead, *att.shape[1:])
 
 
 class PPOPolicyHead(nn.Module):

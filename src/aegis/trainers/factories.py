@@ -180,8 +180,14 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
     """Policy and value operators sharing one trunk (``ActorValueOperator``): the trunk
     writes ``features`` and ``machine_attention``, the heads read ``features``."""
     enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
-    trunk = PPOTrunk(**enc)
-    common = TensorDictModule(trunk, in_keys=["pixels"], out_keys=["features", "machine_attention"])
+    n = cfg["network"]
+    speed = n.get("speed_input", False)
+    trunk = PPOTrunk(features=n.get("trunk_features", 0), speed=speed, **enc)
+    common = TensorDictModule(
+        trunk,
+        in_keys=["pixels", "ego_speed"] if speed else ["pixels"],
+        out_keys=["features", "machine_attention"],
+    )
     head = TensorDictModule(
         PPOPolicyHead(trunk.out_features, hidden=hidden),
         in_keys=["features"],
