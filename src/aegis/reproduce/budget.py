@@ -62,11 +62,11 @@ BUDGETS = {
     ),
     # TD3: the README main job's 8,000 decisions for the left turn; car following its YAML's
     # 16,000 (8,000 of scripted warm-up and the clone, then 8,000 of TD3); PPO at its YAML's
-    # 200,000 decisions (~1.5 h a run here)
+    # 24,576 decisions (~25 min a run here, two at a time)
     "full": Budget(
         "full",
         td3_frames={"car_following": 16_000, "left_turn": 8_000},
-        ppo_frames=200_000,
+        ppo_frames=24_576,
         episodes=10,
         seeds=5,
         corruption=(0.0, 0.1, 0.2, 0.3),
