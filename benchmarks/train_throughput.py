@@ -12,7 +12,7 @@ wall-clock spent collecting (env + policy), in the attention network, and in upd
 Part 3 times a PPO minibatch on DOS (three cameras: a 7×56 token grid) with the policy and the
 value network on separate encoders (the earliest layout), on one shared trunk that the loss
 runs twice (policy, then value), and on one trunk pass per minibatch (the trainer's), and what
-a 200,000-frame run's updates cost at the shipped epochs.
+a run's updates cost at the shipped budget and epochs.
 """
 
 from __future__ import annotations
@@ -139,6 +139,7 @@ def ppo_seconds_per_minibatch(threads: int, n: int, *, layout: str, minibatch: i
             critic_coeff=lc["value_coef"],
             entropy_coeff=lc["entropy_coef"],
             normalize_advantage=True,
+            demo_bc=lc["demo_bc"],
         )
     opt = torch.optim.Adam(loss.parameters(), 3e-4)
     b = minibatch
@@ -147,6 +148,8 @@ def ppo_seconds_per_minibatch(threads: int, n: int, *, layout: str, minibatch: i
             "pixels": torch.randint(0, 28, (b, 9, 45, 80), dtype=torch.uint8),
             "action": torch.rand(b, 1) * 1.8 - 0.9,
             "action_log_prob": torch.randn(b),
+            "ego_speed": torch.rand(b, 1) * 9,
+            "expert_action": torch.rand(b, 1) * 2 - 1,
             "advantage": torch.randn(b, 1),
             "value_target": torch.randn(b, 1),
         },
@@ -155,7 +158,7 @@ def ppo_seconds_per_minibatch(threads: int, n: int, *, layout: str, minibatch: i
 
     def one() -> None:
         out = loss(td)
-        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"] + out["loss_demo"]
         opt.zero_grad(set_to_none=True)
         total.backward()
         opt.step()
