@@ -27,7 +27,6 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.objectives import SoftUpdate, TD3Loss
 
-from aegis.losses import GuidedPPOLoss
 from aegis.trainers.config import load_config
 from aegis.trainers.factories import (
     make_ppo_loss,
@@ -125,22 +124,9 @@ def ppo_seconds_per_minibatch(threads: int, n: int, *, layout: str, minibatch: i
     cfg = load_config("ppo", scenario="dos1", overrides=[("method", "vanilla")])
     spec = Bounded(-1.0, 1.0, (1,))
     actor, critic = make_ppo_modules(cfg, spec)
-    if layout == "once":
-        loss = make_ppo_loss(cfg, actor, critic)
-    else:
-        value = copy.deepcopy(critic) if layout == "separate" else critic
-        lc = cfg["loss"]
-        loss = GuidedPPOLoss(
-            actor,
-            value,
-            guidance=None,
-            ttc=None,
-            clip_epsilon=lc["clip"],
-            critic_coeff=lc["value_coef"],
-            entropy_coeff=lc["entropy_coef"],
-            normalize_advantage=True,
-            demo_bc=lc["demo_bc"],
-        )
+    if layout == "separate":
+        critic = copy.deepcopy(critic)
+    loss = make_ppo_loss(cfg, actor, critic, one_trunk_pass=layout == "once")
     opt = torch.optim.Adam(loss.parameters(), 3e-4)
     b = minibatch
     td = TensorDict(

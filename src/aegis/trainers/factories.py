@@ -206,14 +206,18 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
     return both.get_policy_operator(), both.get_value_operator()
 
 
-def make_ppo_loss(cfg: dict[str, Any], actor, critic) -> GuidedPPOLoss:
+def make_ppo_loss(
+    cfg: dict[str, Any], actor, critic, *, one_trunk_pass: bool = True
+) -> GuidedPPOLoss:
     """The loss on the value head alone (``critic``'s last module, reading the ``features``
-    the loss's actor pass writes): one trunk pass per minibatch. Advantages: :func:`make_gae`."""
+    the loss's actor pass writes): one trunk pass per minibatch. ``one_trunk_pass=False``
+    gives the loss the whole value operator (its trunk runs again; benchmarks). Advantages:
+    :func:`make_gae`."""
     guidance, ttc = make_aux_losses(cfg, actor)
     lc = cfg["loss"]
     loss = GuidedPPOLoss(
         actor,
-        critic.module[-1],
+        critic.module[-1] if one_trunk_pass else critic,
         guidance=guidance,
         ttc=ttc,
         clip_epsilon=lc["clip"],
