@@ -403,7 +403,7 @@ def test_cam_method_runs_for_ppo():
     assert isinstance(loss.guidance.source, CAMTarget) and loss.guidance.source.out_key == "loc"
 
 
-def _ppo_demo_loss(weight: float):
+def _ppo_demo_loss(weight: float, nll: bool = False):
     from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
 
     cfg = {
@@ -419,6 +419,7 @@ def _ppo_demo_loss(weight: float):
             "value_coef": 0.5,
             "gae_lambda": 0.95,
             "demo_bc": weight,
+            "demo_nll": nll,
         },
     }
     actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
@@ -506,3 +507,20 @@ def test_gae_sees_the_loss_parameters_after_a_step():
         again = loss(td.exclude("features"))
     want = 0.5 * torch.nn.functional.smooth_l1_loss(after, td["value_target"])
     assert torch.allclose(again["loss_critic"], want, rtol=1e-5)
+
+
+def test_ppo_demo_term_as_negative_log_likelihood():
+    torch.manual_seed(0)
+    actor, _, loss = _ppo_demo_loss(0.5, nll=True)
+    td = _ppo_batch(actor, loss)
+    td["expert_action"][0] = 1.0  # at the bound: clipped, stays finite
+    out = loss(td)
+    with torch.no_grad():
+        dist = actor.get_dist(td.select("pixels").clone())
+        want = -0.5 * dist.log_prob(td["expert_action"].clamp(-0.999, 0.999)).mean()
+    assert torch.isfinite(out["loss_demo"]) and torch.allclose(out["loss_demo"], want, atol=1e-5)
+    # the spread is trained too: the gradient reaches the scale output
+    loss.zero_grad()
+    out["loss_demo"].backward()
+    head = dict(loss.named_parameters())["actor_network_params.module.1.module.head.4.weight"]
+    assert head.grad[1].abs().sum() > 0  # row 1 of the last layer is the scale's

@@ -34,6 +34,10 @@ class GuidedPPOLoss(ClipPPOLoss):
             averaged over the minibatch. The collector's states are the learner's own, so this
             is DAgger-style imitation beside the PPO objective (the TD3 loss's ``demo_all``);
             0 = off (the paper's PPO).
+        demo_nll: make ``loss_demo`` the negative log-likelihood of ``expert_action`` (clipped
+            to ±(1 − 1e-3)) under the policy's distribution instead: it fits the spread too,
+            so the sampled policy that PPO collects with and the deterministic one that is
+            evaluated stay the same driver.
         **kwargs: :class:`ClipPPOLoss` keyword arguments.
     """
 
@@ -45,6 +49,7 @@ class GuidedPPOLoss(ClipPPOLoss):
         guidance: AttentionGuidanceLoss | None,
         ttc: TTCLoss | None,
         demo_bc: float = 0.0,
+        demo_nll: bool = False,
         **kwargs,
     ) -> None:
         if demo_bc < 0:
@@ -53,6 +58,7 @@ class GuidedPPOLoss(ClipPPOLoss):
         self.guidance = guidance
         self.ttc = ttc
         self.demo_bc = float(demo_bc)
+        self.demo_nll = bool(demo_nll)
         self._actor_pass: tuple[TensorDictBase, torch.distributions.Distribution] | None = None
 
     def _get_cur_log_prob(self, tensordict: TensorDictBase, params=None):
@@ -88,9 +94,13 @@ class GuidedPPOLoss(ClipPPOLoss):
         if t_on:
             terms.update(self.ttc(td).to_dict())
         if d_on:
-            err = (dist.deterministic_sample - td.get("expert_action")).pow(2)
-            mse = err.sum(-1).mean()
-            terms.update(loss_demo=self.demo_bc * mse, demo_mse=mse.detach())
+            expert = td.get("expert_action")
+            mse = (dist.deterministic_sample - expert).pow(2).sum(-1).mean()
+            if self.demo_nll:
+                demo = -dist.log_prob(expert.clamp(-1 + 1e-3, 1 - 1e-3)).mean()
+            else:
+                demo = mse
+            terms.update(loss_demo=self.demo_bc * demo, demo_mse=mse.detach())
         for k, v in terms.items():
             out.set(k, v)
         return out

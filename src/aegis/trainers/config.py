@@ -114,8 +114,10 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "value_coef": 0.5,
         "entropy_coef": 0.0,
         # DAgger-style imitation of the scripted driver on the collected states beside the
-        # PPO objective (GuidedPPOLoss.demo_bc); 0 = off (the paper's PPO)
+        # PPO objective (GuidedPPOLoss.demo_bc); 0 = off (the paper's PPO); demo_nll: as a
+        # negative log-likelihood (fits the policy's spread too) instead of a squared error
         "demo_bc": 0.0,
+        "demo_nll": False,
     },
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}

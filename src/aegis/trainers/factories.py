@@ -225,6 +225,7 @@ def make_ppo_loss(
         critic_coeff=lc["value_coef"],
         normalize_advantage=True,
         demo_bc=0.0 if cfg["method"] == "bc" else lc.get("demo_bc", 0.0),
+        demo_nll=lc.get("demo_nll", False),
     )
     return loss
 

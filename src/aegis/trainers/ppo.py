@@ -152,6 +152,9 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                     updates += 1
             metrics.update({f"losses/{k}": float(out[k].detach()) for k in _TERMS})
             metrics["losses/demo_mse"] = float(out["demo_mse"])
+            # the policy's spread (pre-tanh std): wide, the sampled driver that collects and
+            # the deterministic one that is evaluated are different drivers
+            metrics["train/policy_scale"] = float(batch["scale"].mean())
             timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
