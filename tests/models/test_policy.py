@@ -110,3 +110,13 @@ def test_ppo_trunk_speed_input_and_projection():
         trunk(px)
     with pytest.raises(ValueError, match="features"):
         PPOTrunk(frames=3, n_cameras=3, features=-1)
+
+
+def test_ppo_head_bounded_scale():
+    torch.manual_seed(0)
+    f = torch.randn(64, 10) * 50  # large inputs: the raw std output saturates either way
+    _, s_free, _ = PPOPolicyHead(10, hidden=8)(f)
+    _, s_cap, _ = PPOPolicyHead(10, hidden=8, max_scale=0.6)(f)
+    assert s_free.min() >= 1e-3 and s_cap.min() >= 1e-3 and s_cap.max() <= 0.6
+    with pytest.raises(ValueError, match="max_scale"):
+        PPOPolicyHead(10, max_scale=1e-4)

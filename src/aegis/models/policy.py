@@ -206,17 +206,41 @@ class PPOTrunk(nn.Module):
 
 
 class PPOPolicyHead(nn.Module):
-    """``features`` → ``(loc, scale, ttc_pred)`` for a TanhNormal policy."""
+    """``features`` → ``(loc, scale, ttc_pred)`` for a TanhNormal policy.
 
-    def __init__(self, features: int, *, hidden: int = 256, min_scale: float = 1e-3) -> None:
+    Args:
+        features: input size.
+        hidden: MLP width.
+        min_scale: least pre-tanh std.
+        max_scale: ``None``: std = softplus(·) + ``min_scale``, unbounded; a number: std =
+            ``min_scale`` + (``max_scale`` − ``min_scale``)·sigmoid(·). Bounded, the sampled
+            driver PPO collects with stays close to the deterministic one that is evaluated
+            (with a wide std, tanh turns the samples into full brake / full throttle, and a
+            full brake here is 8 m/s² against 3 m/s² of throttle: the sampled driver is a
+            slower one).
+    """
+
+    def __init__(
+        self,
+        features: int,
+        *,
+        hidden: int = 256,
+        min_scale: float = 1e-3,
+        max_scale: float | None = None,
+    ) -> None:
         super().__init__()
+        if max_scale is not None and max_scale <= min_scale:
+            raise ValueError(f"max_scale must be > min_scale ({min_scale}), got {max_scale!r}")
         self.head = mlp(features, hidden, 2)
         self.ttc_head = mlp(features, hidden // 2, 1)
-        self.min_scale = min_scale
+        self.min_scale, self.max_scale = min_scale, max_scale
 
     def forward(self, features: torch.Tensor):
         loc, raw = self.head(features).chunk(2, dim=-1)
-        scale = nn.functional.softplus(raw) + self.min_scale
+        if self.max_scale is None:
+            scale = nn.functional.softplus(raw) + self.min_scale
+        else:
+            scale = self.min_scale + (self.max_scale - self.min_scale) * torch.sigmoid(raw)
         return loc, scale, TTC_RANGE * torch.sigmoid(self.ttc_head(features))
 
 

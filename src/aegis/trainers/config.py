@@ -122,8 +122,14 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}
 # PPO trunk: trunk_features > 0 = Linear → LayerNorm → tanh after the encoder (0 = the raw
-# encoder output); speed_input appends the ego speed to the features (PPOTrunk)
-PPO_DEFAULTS["network"] = {**PPO_DEFAULTS["network"], "trunk_features": 0, "speed_input": False}
+# encoder output); speed_input appends the ego speed to the features (PPOTrunk); max_scale
+# bounds the policy's pre-tanh std (None = unbounded; PPOPolicyHead)
+PPO_DEFAULTS["network"] = {
+    **PPO_DEFAULTS["network"],
+    "trunk_features": 0,
+    "speed_input": False,
+    "max_scale": None,
+}
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
 #: the shipped YAMLs (package data: a wheel install has them too)

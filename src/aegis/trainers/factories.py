@@ -189,7 +189,7 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
         out_keys=["features", "machine_attention"],
     )
     head = TensorDictModule(
-        PPOPolicyHead(trunk.out_features, hidden=hidden),
+        PPOPolicyHead(trunk.out_features, hidden=hidden, max_scale=n.get("max_scale")),
         in_keys=["features"],
         out_keys=["loc", "scale", "ttc_pred"],
     )
