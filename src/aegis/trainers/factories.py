@@ -70,11 +70,17 @@ def make_env(
     )
 
 
+def demo_weight(cfg: dict[str, Any]) -> float:
+    """The demonstration term's weight; 0 for ``bc``, the paper's BC baseline (cloned, then
+    plain RL without the term)."""
+    return 0.0 if cfg["method"] == "bc" else cfg["loss"].get("demo_bc", 0.0)
+
+
 def expert_labels(cfg: dict[str, Any]) -> bool:
     """Whether the env emits ``expert_action`` (the TD3 scripted warm-up, or PPO's
     demonstration term)."""
     if cfg["algo"] == "ppo":
-        return cfg["loss"].get("demo_bc", 0.0) > 0
+        return demo_weight(cfg) > 0
     return expert_warmup(cfg)
 
 
@@ -167,8 +173,7 @@ def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3L
         policy_noise=cfg["loss"]["policy_noise"],
         noise_clip=cfg["loss"]["noise_clip"],
         preact_l2=cfg["loss"].get("preact_l2", 0.0),
-        # the BC baseline is the paper's: cloned, then plain TD3 (no demonstration term)
-        demo_bc=0.0 if cfg["method"] == "bc" else cfg["loss"].get("demo_bc", 0.0),
+        demo_bc=demo_weight(cfg),
         demo_q_filter=cfg["loss"].get("demo_q_filter", True),
         demo_all=cfg["loss"].get("demo_all", False),
     )
@@ -224,7 +229,7 @@ def make_ppo_loss(
         entropy_coeff=lc["entropy_coef"],
         critic_coeff=lc["value_coef"],
         normalize_advantage=True,
-        demo_bc=0.0 if cfg["method"] == "bc" else lc.get("demo_bc", 0.0),
+        demo_bc=demo_weight(cfg),
         demo_nll=lc.get("demo_nll", False),
     )
     return loss
