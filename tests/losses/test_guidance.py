@@ -403,7 +403,7 @@ def test_cam_method_runs_for_ppo():
     assert isinstance(loss.guidance.source, CAMTarget) and loss.guidance.source.out_key == "loc"
 
 
-def _ppo_demo_loss(weight: float, nll: bool = False):
+def _ppo_demo_loss(weight: float, form: str = "mean"):
     from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
 
     cfg = {
@@ -419,7 +419,7 @@ def _ppo_demo_loss(weight: float, nll: bool = False):
             "value_coef": 0.5,
             "gae_lambda": 0.95,
             "demo_bc": weight,
-            "demo_nll": nll,
+            "demo_form": form,
         },
     }
     actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
@@ -511,7 +511,7 @@ def test_gae_sees_the_loss_parameters_after_a_step():
 
 def test_ppo_demo_term_as_negative_log_likelihood():
     torch.manual_seed(0)
-    actor, _, loss = _ppo_demo_loss(0.5, nll=True)
+    actor, _, loss = _ppo_demo_loss(0.5, form="nll")
     td = _ppo_batch(actor, loss)
     td["expert_action"][0] = 1.0  # at the bound: clipped, stays finite
     out = loss(td)
@@ -524,3 +524,26 @@ def test_ppo_demo_term_as_negative_log_likelihood():
     out["loss_demo"].backward()
     head = dict(loss.named_parameters())["actor_network_params.module.1.module.head.4.weight"]
     assert head.grad[1].abs().sum() > 0  # row 1 of the last layer is the scale's
+
+
+def test_ppo_demo_term_on_a_sample_fits_the_mean_and_shrinks_the_spread():
+    """demo_form="sample": the expected squared error of the sampled driver; its gradient
+    lowers the policy's scale (a wide spread only adds error), and an unknown form is
+    refused."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.manual_seed(0)
+    actor, _, loss = _ppo_demo_loss(1.0, form="sample")
+    td = _ppo_batch(actor, loss, b=64)
+    torch.manual_seed(1)
+    out = loss(td)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mu = actor(td.select("pixels").clone())["action"]
+    assert torch.allclose(out["demo_mse"], (mu - td["expert_action"]).pow(2).sum(-1).mean())
+    assert not torch.allclose(out["loss_demo"], out["demo_mse"])  # a sample, not the mean
+    loss.zero_grad()
+    out["loss_demo"].backward()
+    head = dict(loss.named_parameters())["actor_network_params.module.1.module.head.4.bias"]
+    assert head.grad[1] > 0  # gradient descent lowers the scale's pre-activation
+    with pytest.raises(ValueError, match="demo_form"):
+        _ppo_demo_loss(1.0, form="median")

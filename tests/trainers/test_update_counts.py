@@ -5,67 +5,42 @@ from __future__ import annotations
 import pytest
 import torch
 
-from aegis.trainers.td3 import _update
-
-
-class _Guidance:
-    def __init__(self) -> None:
-        self.steps = 0
-
-    def step(self) -> None:
-        self.steps += 1
-
-
-class _Loss:
-    """Just enough of the guided TD3 loss for the update loop."""
-
-    def __init__(self) -> None:
-        self.w = torch.nn.Parameter(torch.ones(()))
-        self.guidance = _Guidance()
-
-    def value_loss(self, sample):
-        q = self.w.detach()
-        return (self.w - 2.0) ** 2, {"pred_value": q, "target_value": q}
-
-    def actor_loss(self, sample):
-        return self.w**2, {"loss_actor": self.w.detach() ** 2}
+from aegis.trainers.td3 import TD3Learner
+from tests.losses.test_guidance import CFG, _batch
 
 
 class _Replay:
     def sample(self):
-        return None
-
-
-class _Updater:
-    def __init__(self) -> None:
-        self.steps = 0
-
-    def step(self) -> None:
-        self.steps += 1
+        return _batch(4)
 
 
 def _run(n: int, policy_delay: int, train_actor: bool) -> tuple[int, int, int]:
-    loss, updater = _Loss(), _Updater()
-    opt = torch.optim.SGD([loss.w], lr=0.01)
-    updates = _update(
-        loss,
-        _Replay(),
-        opt,
-        opt,
-        updater,
-        n_updates=n,
-        policy_delay=policy_delay,
-        updates=0,
-        metrics={},
-        train_actor=train_actor,
+    from torchrl.data import Bounded
+
+    from aegis.trainers.factories import make_td3_loss, make_td3_modules
+
+    torch.manual_seed(0)
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic, _ = make_td3_modules(CFG, spec)
+    loss = make_td3_loss(CFG, actor, critic, spec)
+    learner = TD3Learner(
+        loss, lr_actor=1e-3, lr_critic=1e-3, lr_decay=1.0, tau=0.01, policy_delay=policy_delay
     )
-    return updates, loss.guidance.steps, updater.steps
+    soft_steps = []
+    step = learner.updater.step
+    learner.updater.step = lambda: (soft_steps.append(1), step())
+    updates, metrics = learner.update(_Replay(), n, updates=0, train_actor=train_actor)
+    assert "losses/q_action_spread" in metrics
+    assert ("losses/loss_actor" in metrics) == train_actor
+    return updates, int(loss.guidance.updates), len(soft_steps)
 
 
 def test_guidance_counts_actor_updates_only():
-    assert _run(10, 1, True) == (10, 10, 10)
-    assert _run(10, 2, True) == (10, 5, 10)  # the actor (and its KL term) every 2nd update
-    assert _run(10, 1, False) == (10, 0, 10)  # critic-only warm-up updates
+    assert _run(6, 1, True) == (6, 6, 6)
+    assert _run(6, 2, True) == (6, 3, 6)  # the actor (and its KL term) every 2nd update
+    assert _run(6, 1, False) == (6, 0, 6)  # critic-only warm-up updates
+    with pytest.raises(ValueError, match="policy_delay"):
+        TD3Learner(None, lr_actor=1, lr_critic=1, lr_decay=1, tau=0.1, policy_delay=0)
 
 
 def test_a_cut_episode_does_not_leak_into_the_next_return():

@@ -10,7 +10,7 @@ import torch
 import yaml
 
 from aegis.eval.rollouts import DRIVING, SIMILARITY, evaluate_policy
-from aegis.trainers.factories import make_ppo_modules, make_td3_modules
+from aegis.trainers.factories import make_ppo_modules, make_td3_actor
 
 WEIGHTS = "best_actor.pt"
 
@@ -41,11 +41,10 @@ def load_actor(run: Path) -> tuple[dict[str, Any], torch.nn.Module, dict[str, An
         )
     try:
         state = torch.load(path, weights_only=True, map_location="cpu")
-        spec = _action_spec()
         if cfg["algo"] == "td3":
-            actor = make_td3_modules(cfg, spec)[0]
+            actor = make_td3_actor(cfg)
         else:
-            actor = make_ppo_modules(cfg, spec)[0]
+            actor = make_ppo_modules(cfg, _action_spec())[0]
         actor.load_state_dict(state["actor"])
     except Exception as err:
         raise RuntimeError(f"{str(path)!r} is corrupt or does not fit {run}: {err}") from err

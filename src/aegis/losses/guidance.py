@@ -15,7 +15,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
-EPS = 2.2204e-16  # as the MIT saliency benchmark
+from aegis.attention.metrics import EPS  # MATLAB eps, as the MIT saliency benchmark
 
 
 def to_distribution(maps: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:

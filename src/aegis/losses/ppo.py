@@ -8,6 +8,8 @@ from torchrl.objectives import ClipPPOLoss
 
 from aegis.losses.guidance import AttentionGuidanceLoss, TTCLoss
 
+DEMO_FORMS = ("mean", "sample", "nll")
+
 
 class GuidedPPOLoss(ClipPPOLoss):
     """:class:`~torchrl.objectives.ClipPPOLoss` + ``loss_attention`` + ``loss_ttc`` +
@@ -34,10 +36,17 @@ class GuidedPPOLoss(ClipPPOLoss):
             averaged over the minibatch. The collector's states are the learner's own, so this
             is DAgger-style imitation beside the PPO objective (the TD3 loss's ``demo_all``);
             0 = off (the paper's PPO).
-        demo_nll: make ``loss_demo`` the negative log-likelihood of ``expert_action`` (clipped
-            to ±(1 − 1e-3)) under the policy's distribution instead: it fits the spread too,
-            so the sampled policy that PPO collects with and the deterministic one that is
-            evaluated stay the same driver.
+        demo_form: what ``loss_demo`` measures against ``expert_action``:
+
+            - ``"mean"``: the squared distance of the deterministic action (above);
+            - ``"sample"``: the squared distance of a reparametrised sample of the policy
+              (``rsample``): the expected squared error of the driver PPO collects with. It
+              fits the mean and shrinks the spread that does not help, so the sampled driver
+              and the evaluated deterministic one stay close;
+            - ``"nll"``: the negative log-likelihood of ``expert_action`` (clipped to
+              ±(1 − 1e-3)) under the policy's distribution.
+
+            ``demo_mse`` is the deterministic action's squared distance whatever the form.
         **kwargs: :class:`ClipPPOLoss` keyword arguments.
     """
 
@@ -49,16 +58,18 @@ class GuidedPPOLoss(ClipPPOLoss):
         guidance: AttentionGuidanceLoss | None,
         ttc: TTCLoss | None,
         demo_bc: float = 0.0,
-        demo_nll: bool = False,
+        demo_form: str = "mean",
         **kwargs,
     ) -> None:
         if demo_bc < 0:
             raise ValueError(f"demo_bc must be >= 0, got {demo_bc!r}")
+        if demo_form not in DEMO_FORMS:
+            raise ValueError(f"demo_form must be one of {DEMO_FORMS}, got {demo_form!r}")
         super().__init__(actor_network, critic_network, **kwargs)
         self.guidance = guidance
         self.ttc = ttc
         self.demo_bc = float(demo_bc)
-        self.demo_nll = bool(demo_nll)
+        self.demo_form = demo_form
         self._actor_pass: tuple[TensorDictBase, torch.distributions.Distribution] | None = None
 
     def _get_cur_log_prob(self, tensordict: TensorDictBase, params=None):
@@ -96,8 +107,10 @@ class GuidedPPOLoss(ClipPPOLoss):
         if d_on:
             expert = td.get("expert_action")
             mse = (dist.deterministic_sample - expert).pow(2).sum(-1).mean()
-            if self.demo_nll:
+            if self.demo_form == "nll":
                 demo = -dist.log_prob(expert.clamp(-1 + 1e-3, 1 - 1e-3)).mean()
+            elif self.demo_form == "sample":
+                demo = (dist.rsample() - expert).pow(2).sum(-1).mean()
             else:
                 demo = mse
             terms.update(loss_demo=self.demo_bc * demo, demo_mse=mse.detach())

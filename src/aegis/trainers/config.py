@@ -114,10 +114,10 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "value_coef": 0.5,
         "entropy_coef": 0.0,
         # DAgger-style imitation of the scripted driver on the collected states beside the
-        # PPO objective (GuidedPPOLoss.demo_bc); 0 = off (the paper's PPO); demo_nll: as a
-        # negative log-likelihood (fits the policy's spread too) instead of a squared error
+        # PPO objective (GuidedPPOLoss.demo_bc); 0 = off (the paper's PPO); demo_form: mean
+        # (deterministic action) | sample (a policy sample: shrinks the spread) | nll
         "demo_bc": 0.0,
-        "demo_nll": False,
+        "demo_form": "mean",
     },
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}

@@ -102,14 +102,18 @@ def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def make_td3_actor(cfg: dict[str, Any]) -> TensorDictModule:
+    """The deterministic TD3 actor alone (``pixels`` → action, machine attention, TTC)."""
+    policy = AttentionPolicy(hidden=cfg["network"]["hidden"], **_encoder_kwargs(cfg))
+    return TensorDictModule(policy, in_keys=["pixels"], out_keys=ACTOR_OUT)
+
+
 def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule, ...]:
     """Actor, critic and the exploration policy: Gaussian noise annealed 0.5 → 0.05, then
     (``collector.warmup: expert``) the scripted-driver warm-up for the first
     ``init_random_frames``. Every module of ``explore`` after the actor has ``step(frames)``."""
     enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
-    actor = TensorDictModule(
-        AttentionPolicy(hidden=hidden, **enc), in_keys=["pixels"], out_keys=ACTOR_OUT
-    )
+    actor = make_td3_actor(cfg)
     # the authors' critic: one encoder, two Q heads (else two independent critics under vmap)
     shared = cfg["network"].get("shared_critic_encoder", False)
     critic = TensorDictModule(
@@ -230,7 +234,7 @@ def make_ppo_loss(
         critic_coeff=lc["value_coef"],
         normalize_advantage=True,
         demo_bc=demo_weight(cfg),
-        demo_nll=lc.get("demo_nll", False),
+        demo_form=lc.get("demo_form", "mean"),
     )
     return loss
 

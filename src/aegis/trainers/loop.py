@@ -127,37 +127,27 @@ def switch_off_targets(att: AttentionMapTransform | None, loss, cfg: dict[str, A
         )
 
 
-def final_summary(
-    env,
-    actor,
-    loggers,
-    cfg: dict[str, Any],
-    best: BestActor,
-    *,
-    frames: int,
-    updates: int,
-    stats: EpisodeStats,
-    timers: dict[str, float],
-    att,
-) -> dict[str, Any]:
-    """Closing train-town evaluation (logged at the last frame, offered to ``best``), then
-    ``env`` is closed and — with ``eval.test_town`` — the kept actor drives the unseen test
-    town (:func:`final_test`); returns the run summary."""
+def final_summary(env, actor, loggers, cfg: dict[str, Any], progress, *, att) -> dict[str, Any]:
+    """Closing train-town evaluation (logged at the last frame, offered to the kept actor),
+    then ``env`` is closed and — with ``eval.test_town`` — the kept actor drives the unseen
+    test town (:func:`final_test`); returns the run summary. ``progress`` is the trainer's
+    :class:`~aegis.trainers.progress.Progress`."""
+    p = progress
     r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att)
-    loggers.log({f"eval/{k}": v for k, v in r.items()}, step=frames)
-    best.offer(actor, r["success"], frames)
+    loggers.log({f"eval/{k}": v for k, v in r.items()}, step=p.frames)
+    p.best.offer(actor, r["success"], p.frames)
     env.close()  # one simulation per process: the test town needs its own
     out = {
         "eval": r,
-        "frames": frames,
-        "updates": updates,
-        "episodes": stats.episodes,
-        "timers": timers,
-        "train": stats.summary(),
+        "frames": p.frames,
+        "updates": p.updates,
+        "episodes": p.stats.episodes,
+        "timers": p.timers,
+        "train": p.stats.summary(),
         "attention_seconds": getattr(att, "seconds", 0.0),
     }
     if cfg["eval"]["test_town"]:
-        out["test"] = final_test(cfg, actor, best, loggers, frames=frames)
+        out["test"] = final_test(cfg, actor, p.best, loggers, frames=p.frames)
     return out
 
 
@@ -250,14 +240,6 @@ def batch_metrics(
     if att is not None:
         m["time/attention"] = getattr(att, "seconds", 0.0)
     return m
-
-
-def timed_eval(env, actor, cfg: dict[str, Any], att, timers: dict[str, float]) -> dict[str, float]:
-    """A periodic train-town evaluation, timed into ``timers["eval"]``; ``eval/`` metrics."""
-    t0 = time.perf_counter()
-    r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att)
-    timers["eval"] += time.perf_counter() - t0
-    return {f"eval/{k}": v for k, v in r.items()}
 
 
 def show_progress(bar, n: int, stats: EpisodeStats, updates: int) -> None:

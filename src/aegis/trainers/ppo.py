@@ -9,7 +9,6 @@ Same run directory, logging, checkpoint and ``--resume`` behaviour as the TD3 tr
 from __future__ import annotations
 
 import logging
-import math
 import time
 from typing import Any
 
@@ -23,11 +22,9 @@ from aegis.trainers.common import (
     Loggers,
     load_checkpoint,
     make_run_dir,
-    rng_state,
     run_main,
     save_checkpoint,
     seed_everything,
-    set_rng_state,
 )
 from aegis.trainers.factories import (
     make_env,
@@ -37,16 +34,14 @@ from aegis.trainers.factories import (
     set_torch_threads,
 )
 from aegis.trainers.loop import (
-    BestActor,
-    EpisodeStats,
     action_metrics,
     add_attention,
     batch_metrics,
     final_summary,
     show_progress,
     switch_off_targets,
-    timed_eval,
 )
+from aegis.trainers.progress import Progress
 
 log = logging.getLogger(__name__)
 
@@ -60,8 +55,36 @@ _TERMS = (
 )
 
 
+def ppo_epochs(
+    loss, opt, batch, *, epochs: int, minibatch: int, max_grad_norm: float
+) -> tuple[int, dict]:
+    """``epochs`` passes over ``batch`` (advantages already in it) in shuffled minibatches
+    of ``minibatch`` (TorchRL's ``SamplerWithoutReplacement``): one clipped step of the sum
+    of the loss terms each; returns the number of updates and the last loss output."""
+    rb = ReplayBuffer(
+        storage=LazyTensorStorage(batch.numel()),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=minibatch,
+    )
+    rb.extend(batch.reshape(-1))
+    n, out = 0, None
+    for _ in range(epochs):
+        for mb in rb:
+            out = loss(mb)
+            total = sum(out[k] for k in _TERMS)
+            opt.zero_grad(set_to_none=True)
+            total.backward()
+            torch.nn.utils.clip_grad_norm_(loss.parameters(), max_grad_norm)
+            opt.step()
+            if loss.guidance is not None:
+                loss.guidance.step()
+            n += 1
+    return n, out
+
+
 def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     """Run (or continue) one PPO run; returns a summary of the final evaluation."""
+    # --- setup: env (+ human attention), shared-trunk actor / value, loss, GAE, Adam
     set_torch_threads(cfg["threads"])
     seed_everything(cfg["seed"])
     run = make_run_dir(cfg)
@@ -73,25 +96,17 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     gae = make_gae(cfg, critic)
     o = cfg["optim"]
     opt = torch.optim.Adam(loss.parameters(), lr=o["lr"])
-    stats = EpisodeStats()
-    best = BestActor(run)
-    frames = updates = 0
+    p = Progress(run, env, eval_every=cfg["eval"]["every_frames"])
     if resume:
         ck = load_checkpoint(run)
         loss.load_state_dict(ck["loss"])
         opt.load_state_dict(ck["opt"])
-        frames, updates, stats.episodes = ck["frames"], ck["updates"], ck["episodes"]
-        best.load_state_dict(ck.get("best", best.state_dict()))
-        set_rng_state(ck["rng"])
-        env.base_env._rng.bit_generator.state = ck["env_rng"]
-        log.info("resumed %s at %d frames, %d updates", run, frames, updates)
+        p.load_state_dict(ck)
     fpb = cfg["collector"]["frames_per_batch"]
-    remaining = int(math.ceil(max(cfg["total_frames"] - frames, 0) / fpb) * fpb)
-    summary: dict[str, Any] = {"run_dir": str(run)}
+    remaining = p.remaining(cfg["total_frames"], fpb)
     if remaining == 0:
         env.close()
-        return summary | {"frames": frames, "updates": updates}
-    loggers = Loggers(cfg, run)
+        return {"run_dir": str(run), "frames": p.frames, "updates": p.updates}
     collector = Collector(
         env,
         actor,
@@ -99,98 +114,53 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         total_frames=remaining,
         auto_register_policy_transforms=True,
     )
-    rb = ReplayBuffer(
-        storage=LazyTensorStorage(fpb),
-        sampler=SamplerWithoutReplacement(),
-        batch_size=o["minibatch"],
-    )
-    ev = cfg["eval"]
-    next_eval = (frames // ev["every_frames"] + 1) * ev["every_frames"]
-    timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
-
-    def checkpoint() -> None:
-        save_checkpoint(
-            run,
-            {
-                "loss": loss.state_dict(),
-                "opt": opt.state_dict(),
-                "frames": frames,
-                "updates": updates,
-                "episodes": stats.episodes,
-                "rng": rng_state(),
-                "best": best.state_dict(),
-                "env_rng": env.base_env._rng.bit_generator.state,
-            },
-        )
-
-    env_open = True
-    bar = tqdm(total=cfg["total_frames"], initial=frames, unit="frame", dynamic_ncols=True)
-    t_last = time.perf_counter()
+    loggers = Loggers(cfg, run)
+    bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
     try:
         for batch in collector:
-            timers["collect"] += time.perf_counter() - t_last
+            # --- collect
             n = batch.numel()
-            frames += n
-            stats.update(batch)
+            p.collected(n)
+            p.stats.update(batch)
+            # --- update: advantages, then epochs of minibatches
             t0 = time.perf_counter()
             with torch.no_grad():
                 gae(batch)
-            flat = batch.reshape(-1)
-            metrics: dict[str, float] = {}
-            for _ in range(o["epochs"]):
-                rb.empty()
-                rb.extend(flat)
-                for mb in rb:
-                    out = loss(mb)
-                    total = sum(out[k] for k in _TERMS)
-                    opt.zero_grad(set_to_none=True)
-                    total.backward()
-                    torch.nn.utils.clip_grad_norm_(loss.parameters(), o["max_grad_norm"])
-                    opt.step()
-                    if loss.guidance is not None:
-                        loss.guidance.step()
-                    updates += 1
-            metrics.update({f"losses/{k}": float(out[k].detach()) for k in _TERMS})
+            k, out = ppo_epochs(
+                loss,
+                opt,
+                batch,
+                epochs=o["epochs"],
+                minibatch=o["minibatch"],
+                max_grad_norm=o["max_grad_norm"],
+            )
+            p.updates += k
+            p.timers["update"] += time.perf_counter() - t0
+            metrics = {f"losses/{k}": float(out[k].detach()) for k in _TERMS}
             metrics["losses/demo_mse"] = float(out["demo_mse"])
             # the policy's spread (pre-tanh std): wide, the sampled driver that collects and
             # the deterministic one that is evaluated are different drivers
             metrics["train/policy_scale"] = float(batch["scale"].mean())
-            timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
-            metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
+            metrics.update(batch_metrics(p.stats, updates=p.updates, timers=p.timers, att=att))
             metrics.update(action_metrics(batch))
-            if frames >= next_eval:
-                metrics.update(timed_eval(env, actor, cfg, att, timers))
-                best.offer(actor, metrics["eval/success"], frames)
-                collector.reset()
-                stats.cut()
-                next_eval += ev["every_frames"]
-            loggers.log(metrics, step=frames)
-            checkpoint()  # one per batch: a PPO batch is minutes of work
-            show_progress(bar, n, stats, updates)
-            t_last = time.perf_counter()
-        env_open = False  # final_summary closes it
-        summary.update(
-            final_summary(
-                env,
-                actor,
-                loggers,
-                cfg,
-                best,
-                frames=frames,
-                updates=updates,
-                stats=stats,
-                timers=timers,
-                att=att,
+            # --- evaluate (train town, own episodes) and checkpoint (every batch: minutes)
+            if p.eval_due():
+                metrics.update(p.evaluate(env, actor, cfg, att, collector))
+            loggers.log(metrics, step=p.frames)
+            save_checkpoint(
+                run, {"loss": loss.state_dict(), "opt": opt.state_dict(), **p.state_dict()}
             )
-        )
+            show_progress(bar, n, p.stats, p.updates)
+            p.batch_done()
+        summary = final_summary(env, actor, loggers, cfg, p, att=att)
     finally:
         bar.close()
         collector.shutdown()
         loggers.close()
-        if env_open:
+        if not env.is_closed:
             env.close()
-    return summary
+    return {"run_dir": str(run), **summary}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,9 +10,7 @@ that ``--resume`` continues from.
 
 from __future__ import annotations
 
-import functools
 import logging
-import math
 import time
 from typing import Any
 
@@ -25,11 +23,9 @@ from aegis.trainers.common import (
     Loggers,
     load_checkpoint,
     make_run_dir,
-    rng_state,
     run_main,
     save_checkpoint,
     seed_everything,
-    set_rng_state,
 )
 from aegis.trainers.factories import (
     expert_warmup,
@@ -40,17 +36,15 @@ from aegis.trainers.factories import (
     set_torch_threads,
 )
 from aegis.trainers.loop import (
-    BestActor,
-    EpisodeStats,
     action_metrics,
     add_attention,
     batch_metrics,
     final_summary,
     show_progress,
     switch_off_targets,
-    timed_eval,
 )
 from aegis.trainers.multistep import MultiStepReturns
+from aegis.trainers.progress import Progress
 from aegis.trainers.shaping import shape_progress
 
 log = logging.getLogger(__name__)
@@ -60,45 +54,95 @@ def _params(module_params) -> list[torch.nn.Parameter]:
     return [p for p in module_params.values(True, True) if p.requires_grad]
 
 
-def _update(
-    loss,
-    rb,
-    opt_a,
-    opt_c,
-    updater,
-    *,
-    n_updates: int,
-    policy_delay: int,
-    updates: int,
-    metrics: dict[str, float],
-    train_actor: bool = True,
-) -> int:
-    """``n_updates`` TD3 gradient updates on uniform samples; returns the update counter.
-    ``train_actor=False`` updates the critic (and the targets) only."""
-    if n_updates <= 0:
-        return updates
-    for _ in range(n_updates):
-        sample = rb.sample()
-        lq, meta = loss.value_loss(sample)
-        opt_c.zero_grad(set_to_none=True)
-        lq.backward()
-        opt_c.step()
-        if train_actor and updates % policy_delay == 0:
-            la, terms = loss.actor_loss(sample)
-            opt_a.zero_grad(set_to_none=True)
-            la.backward()
-            opt_a.step()
-            metrics.update({f"losses/{k}": float(v) for k, v in terms.items()})
-            if loss.guidance is not None:
-                # the guidance window counts the updates the KL term acts on: actor updates
-                loss.guidance.step()
-        updater.step()
-        updates += 1
-    metrics["losses/loss_qvalue"] = float(lq.detach())
-    # the critics' values against their TD targets on the last sample
-    metrics["losses/q_pred"] = float(meta["pred_value"].mean())
-    metrics["losses/q_target"] = float(meta["target_value"].mean())
-    return updates
+class TD3Learner:
+    """TD3's optimisation state around a :class:`~aegis.losses.GuidedTD3Loss`: one fused
+    Adam per network (one kernel per step instead of a loop over the parameters, ~10 % of
+    an update), an exponential learning-rate decay per finished episode, and TorchRL's
+    ``SoftUpdate`` of the target networks.
+
+    Args:
+        loss: the TD3 loss (its actor, critics and their targets).
+        lr_actor, lr_critic: Adam learning rates.
+        lr_decay: learning-rate factor per finished episode.
+        tau: target-network update rate.
+        policy_delay: critic updates per actor update.
+    """
+
+    def __init__(
+        self,
+        loss,
+        *,
+        lr_actor: float,
+        lr_critic: float,
+        lr_decay: float,
+        tau: float,
+        policy_delay: int,
+    ) -> None:
+        if policy_delay < 1:
+            raise ValueError(f"policy_delay must be >= 1, got {policy_delay!r}")
+        self.loss = loss
+        self.policy_delay = int(policy_delay)
+        self.updater = SoftUpdate(loss, tau=tau)
+        self.opt_a = torch.optim.Adam(_params(loss.actor_network_params), lr=lr_actor, fused=True)
+        self.opt_c = torch.optim.Adam(_params(loss.qvalue_network_params), lr=lr_critic, fused=True)
+        self.sch_a = torch.optim.lr_scheduler.ExponentialLR(self.opt_a, gamma=lr_decay)
+        self.sch_c = torch.optim.lr_scheduler.ExponentialLR(self.opt_c, gamma=lr_decay)
+
+    def episodes_ended(self, k: int) -> None:
+        for _ in range(k):
+            self.sch_a.step()
+            self.sch_c.step()
+
+    def update(
+        self, rb, n_updates: int, *, updates: int, train_actor: bool = True
+    ) -> tuple[int, dict[str, float]]:
+        """``n_updates`` gradient updates on uniform replay samples, the actor every
+        ``policy_delay``-th (never with ``train_actor=False``); returns the update counter
+        and the ``losses/`` metrics of the last ones."""
+        loss, metrics = self.loss, {}
+        for _ in range(n_updates):
+            sample = rb.sample()
+            lq, meta = loss.value_loss(sample)
+            self.opt_c.zero_grad(set_to_none=True)
+            lq.backward()
+            self.opt_c.step()
+            if train_actor and updates % self.policy_delay == 0:
+                la, terms = loss.actor_loss(sample)
+                self.opt_a.zero_grad(set_to_none=True)
+                la.backward()
+                self.opt_a.step()
+                metrics.update({f"losses/{k}": float(v) for k, v in terms.items()})
+                if loss.guidance is not None:
+                    # the guidance window counts the updates the KL term acts on
+                    loss.guidance.step()
+            self.updater.step()
+            updates += 1
+        if n_updates > 0:
+            metrics["losses/loss_qvalue"] = float(lq.detach())
+            # the critics' values against their TD targets on the last sample
+            metrics["losses/q_pred"] = float(meta["pred_value"].mean())
+            metrics["losses/q_target"] = float(meta["target_value"].mean())
+            metrics["losses/q_action_spread"] = q_action_spread(loss, rb.sample())
+        return updates, metrics
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "loss": self.loss.state_dict(),
+            "opt_actor": self.opt_a.state_dict(),
+            "opt_critic": self.opt_c.state_dict(),
+            "sch_actor": self.sch_a.state_dict(),
+            "sch_critic": self.sch_c.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.loss.load_state_dict(state["loss"])
+        for obj, key in (
+            (self.opt_a, "opt_actor"),
+            (self.opt_c, "opt_critic"),
+            (self.sch_a, "sch_actor"),
+            (self.sch_c, "sch_critic"),
+        ):
+            obj.load_state_dict(state[key])
 
 
 def q_action_spread(loss, sample, actions: tuple[float, ...] = (-1.0, 0.0, 1.0)) -> float:
@@ -150,6 +194,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             "warm-up frames: it needs "
             f"collector.warmup=expert and init_random_frames > 0, got {cfg['collector']!r}"
         )
+    # --- setup: env (+ human attention), networks, loss, optimisers, replay
     set_torch_threads(cfg["threads"])
     seed_everything(cfg["seed"])
     run = make_run_dir(cfg)
@@ -158,176 +203,118 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     att = add_attention(env, cfg)
     actor, critic, explore = make_td3_modules(cfg, env.action_spec)
     loss = make_td3_loss(cfg, actor, critic, env.action_spec)
-    updater = SoftUpdate(loss, tau=cfg["optim"]["tau"])
-    o = cfg["optim"]
-    # fused Adam: one kernel per step instead of a loop over the parameters (~10% of an update)
-    opt_a = torch.optim.Adam(_params(loss.actor_network_params), lr=o["lr_actor"], fused=True)
-    opt_c = torch.optim.Adam(_params(loss.qvalue_network_params), lr=o["lr_critic"], fused=True)
-    sch_a = torch.optim.lr_scheduler.ExponentialLR(opt_a, gamma=o["lr_decay"])
-    sch_c = torch.optim.lr_scheduler.ExponentialLR(opt_c, gamma=o["lr_decay"])
+    o, lc, col = cfg["optim"], cfg["loss"], cfg["collector"]
+    learner = TD3Learner(
+        loss,
+        lr_actor=o["lr_actor"],
+        lr_critic=o["lr_critic"],
+        lr_decay=o["lr_decay"],
+        tau=o["tau"],
+        policy_delay=lc["policy_delay"],
+    )
     rb = make_replay(cfg)
-    stats = EpisodeStats()
-    best = BestActor(run)
-    lc = cfg["loss"]
     nstep = (
         MultiStepReturns(gamma=lc["gamma"], n_steps=lc["n_steps"]) if lc["n_steps"] > 1 else None
     )
-    frames = updates = 0
+    p = Progress(run, env, eval_every=cfg["eval"]["every_frames"])
     bc_done = not pretrain
-    timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
     if resume:
         ck = load_checkpoint(run)
-        loss.load_state_dict(ck["loss"])
+        learner.load_state_dict(ck)
         explore.load_state_dict(ck["explore"])
-        for obj, key in (
-            (opt_a, "opt_actor"),
-            (opt_c, "opt_critic"),
-            (sch_a, "sch_actor"),
-            (sch_c, "sch_critic"),
-        ):
-            obj.load_state_dict(ck[key])
         if "replay_dir" in ck:
             rb.loads(run / ck["replay_dir"])
-        frames, updates, stats.episodes = ck["frames"], ck["updates"], ck["episodes"]
-        best.load_state_dict(ck.get("best", best.state_dict()))
+        p.load_state_dict(ck)
         bc_done = ck.get("bc_done", bc_done)
-        set_rng_state(ck["rng"])
-        env.base_env._rng.bit_generator.state = ck["env_rng"]
-        log.info("resumed %s at %d frames, %d updates", run, frames, updates)
-    fpb = cfg["collector"]["frames_per_batch"]
-    remaining = max(cfg["total_frames"] - frames, 0)
-    remaining = int(math.ceil(remaining / fpb) * fpb)
-    loggers = Loggers(cfg, run)
-    summary: dict[str, Any] = {"run_dir": str(run)}
+    remaining = p.remaining(cfg["total_frames"], col["frames_per_batch"])
     if remaining == 0:
         env.close()
-        return summary | {"frames": frames, "updates": updates}
+        return {"run_dir": str(run), "frames": p.frames, "updates": p.updates}
     collector = Collector(
         env,
         explore,
-        frames_per_batch=fpb,
+        frames_per_batch=col["frames_per_batch"],
         total_frames=remaining,
         # the scripted-driver warm-up is a policy module (ExpertWarmup), not random steps
         init_random_frames=0
         if expert_warmup(cfg)
-        else max(cfg["collector"]["init_random_frames"] - frames, 0),
+        else max(col["init_random_frames"] - p.frames, 0),
         auto_register_policy_transforms=True,
     )
-    ev, ck_every = cfg["eval"], cfg["checkpoint"]["every_frames"]
-    next_eval = (frames // ev["every_frames"] + 1) * ev["every_frames"]
-    next_ckpt = (frames // ck_every + 1) * ck_every
+    loggers = Loggers(cfg, run)
+    ck_every = cfg["checkpoint"]["every_frames"]
+    next_ckpt = (p.frames // ck_every + 1) * ck_every
 
     def checkpoint() -> None:
-        save_checkpoint(
-            run,
-            {
-                "loss": loss.state_dict(),
-                "explore": explore.state_dict(),
-                "opt_actor": opt_a.state_dict(),
-                "opt_critic": opt_c.state_dict(),
-                "sch_actor": sch_a.state_dict(),
-                "sch_critic": sch_c.state_dict(),
-                "frames": frames,
-                "updates": updates,
-                "episodes": stats.episodes,
-                "bc_done": bc_done,
-                "rng": rng_state(),
-                "best": best.state_dict(),
-                "env_rng": env.base_env._rng.bit_generator.state,
-            },
-            rb if cfg["checkpoint"]["replay"] else None,
-        )
+        state = {**learner.state_dict(), **p.state_dict()}
+        state.update(explore=explore.state_dict(), bc_done=bc_done)
+        save_checkpoint(run, state, rb if cfg["checkpoint"]["replay"] else None)
 
-    env_open = True
-    bar = tqdm(total=cfg["total_frames"], initial=frames, unit="frame", dynamic_ncols=True)
-    t_last = time.perf_counter()
+    bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
     try:
         for batch in collector:
-            timers["collect"] += time.perf_counter() - t_last
+            # --- collect: store the batch (n-step returns: "next" becomes the observation
+            # n decisions ahead, the reward their discounted sum)
             n = batch.numel()
-            frames += n
-            # n-step returns: "next" becomes the observation n decisions ahead, the reward
-            # their discounted sum, and TD(0) discounts by γ^steps_to_next_obs
+            p.collected(n)
             learn = shape_progress(batch.clone(), gamma=lc["gamma"], weight=lc["progress_shaping"])
             rb.extend((nstep(learn) if nstep is not None else learn).reshape(-1))
             for m in explore.module[1:]:
                 m.step(n)
-            for _ in range(stats.update(batch)):
-                sch_a.step()
-                sch_c.step()
+            learner.episodes_ended(p.stats.update(batch))
+            # --- update (behaviour cloning first, once, for the bc baseline)
             metrics: dict[str, float] = {}
             t0 = time.perf_counter()
-            if frames >= cfg["collector"]["init_random_frames"] and len(rb) >= rb.batch_size:
-                update = functools.partial(
-                    _update, loss, rb, opt_a, opt_c, updater, metrics=metrics
-                )
+            if p.frames >= col["init_random_frames"] and len(rb) >= rb.batch_size:
                 if not bc_done:
-                    b = cfg["bc"]
-                    metrics["losses/bc_mse"] = bc_pretrain(
-                        loss, rb, updates=b["updates"], lr=b["lr"], batch_size=b["batch_size"]
-                    )
-                    # fit the critic to the cloned policy before its gradients move the actor
-                    updates = update(
-                        n_updates=b["critic_updates"],
-                        policy_delay=1,
-                        updates=updates,
-                        train_actor=False,
-                    )
+                    p.updates, m = clone_then_fit_critic(learner, rb, cfg["bc"], p.updates)
+                    metrics.update(m)
                     bc_done = True
-                    log.info(
-                        "behaviour cloning: %d updates, mse %.4f; %d critic-only updates",
-                        b["updates"],
-                        metrics["losses/bc_mse"],
-                        b["critic_updates"],
-                    )
-                updates = update(
-                    n_updates=max(1, int(n * o["utd_ratio"])),
-                    policy_delay=cfg["loss"]["policy_delay"],
-                    updates=updates,
-                )
-                metrics["losses/q_action_spread"] = q_action_spread(loss, rb.sample())
-            timers["update"] += time.perf_counter() - t0
+                n_up = max(1, int(n * o["utd_ratio"]))
+                p.updates, m = learner.update(rb, n_up, updates=p.updates)
+                metrics.update(m)
+            p.timers["update"] += time.perf_counter() - t0
             switch_off_targets(att, loss, cfg)
-            metrics.update(batch_metrics(stats, updates=updates, timers=timers, att=att))
+            metrics.update(batch_metrics(p.stats, updates=p.updates, timers=p.timers, att=att))
             metrics.update(action_metrics(batch))
-            metrics.update(
-                {"train/sigma": float(explore[1].sigma), "train/lr_actor": sch_a.get_last_lr()[0]}
-            )
-            if frames >= next_eval:
-                metrics.update(timed_eval(env, actor, cfg, att, timers))
-                best.offer(actor, metrics["eval/success"], frames)
-                collector.reset()
-                stats.cut()
-                next_eval += ev["every_frames"]
-            loggers.log(metrics, step=frames)
-            if frames >= next_ckpt:
+            metrics["train/sigma"] = float(explore[1].sigma)
+            metrics["train/lr_actor"] = learner.sch_a.get_last_lr()[0]
+            # --- evaluate (train town, own episodes) and checkpoint
+            if p.eval_due():
+                metrics.update(p.evaluate(env, actor, cfg, att, collector))
+            loggers.log(metrics, step=p.frames)
+            if p.frames >= next_ckpt:
                 checkpoint()
                 next_ckpt += ck_every
-            show_progress(bar, n, stats, updates)
-            t_last = time.perf_counter()
+            show_progress(bar, n, p.stats, p.updates)
+            p.batch_done()
         checkpoint()
-        env_open = False  # final_summary closes it
-        summary.update(
-            final_summary(
-                env,
-                actor,
-                loggers,
-                cfg,
-                best,
-                frames=frames,
-                updates=updates,
-                stats=stats,
-                timers=timers,
-                att=att,
-            )
-        )
+        summary = final_summary(env, actor, loggers, cfg, p, att=att)
     finally:
         bar.close()
         collector.shutdown()
         loggers.close()
-        if env_open:
+        if not env.is_closed:
             env.close()
-    return summary
+    return {"run_dir": str(run), **summary}
+
+
+def clone_then_fit_critic(
+    learner: TD3Learner, rb, bc: dict[str, Any], updates: int
+) -> tuple[int, dict[str, float]]:
+    """The bc baseline's start: clone the scripted driver (:func:`bc_pretrain`), then fit
+    the critics to the cloned policy before their gradients move the actor."""
+    mse = bc_pretrain(
+        learner.loss, rb, updates=bc["updates"], lr=bc["lr"], batch_size=bc["batch_size"]
+    )
+    updates, metrics = learner.update(rb, bc["critic_updates"], updates=updates, train_actor=False)
+    log.info(
+        "behaviour cloning: %d updates, mse %.4f; %d critic-only updates",
+        bc["updates"],
+        mse,
+        bc["critic_updates"],
+    )
+    return updates, {**metrics, "losses/bc_mse": mse}
 
 
 def main(argv: list[str] | None = None) -> int:
