@@ -58,3 +58,22 @@ def test_arrival_time_with_acceleration_and_speed_cap():
     assert arrival_time(50.0, 10.0, 2.0, v_max=15.0) == pytest.approx(2.5 + 1.25)
     assert math.isinf(arrival_time(50.0, 10.0, -2.0, v_max=15.0))  # stops after 25 m
     assert math.isinf(arrival_time(5.0, 0.0, 0.0, v_max=15.0))
+
+
+def test_pixel_teacher_labels_by_the_true_speed_and_keeps_no_episode_state():
+    cams = rig("tri")
+    frames = np.full((3, 45, 80), C.ROAD, np.uint8)
+    frames[:, :22] = C.SKY
+    teacher = PixelDriver("dos1", cams)
+    # nothing in sight: back to 8 m/s — throttle below it, brake above it
+    assert teacher.teach(frames, 7.0) == pytest.approx(1.5 * 1.0 / 3.0)
+    assert teacher.teach(frames, 6.0) == pytest.approx(1.0)  # 1.5·2 = 3 m/s² = full throttle
+    assert teacher.teach(frames, 10.0) == pytest.approx(1.5 * -2.0 / 8.0)
+    assert teacher.speed_change == 0.0  # labels change nothing the driver remembers
+    # the same frames and speed as the driver's own belief: the driver's own action
+    driver = PixelDriver("dos1", cams)
+    assert teacher.teach(frames, driver.speed) == pytest.approx(driver.act(frames))
+    frames[1, 20:32, 38:42] = C.PEDESTRIAN  # a few metres ahead in its lane
+    assert teacher.teach(frames, 3.0) == -1.0
+    with pytest.raises(ValueError, match="DOS"):
+        PixelDriver("left_turn", cams).teach(frames, 3.0)

@@ -46,3 +46,33 @@ def test_expert_action_key_drives_the_left_turn():
         assert bool(r["next", "goal"][-1]) and not bool(r["next", "collision"].any())
     finally:
         env.close()
+
+
+def test_pixel_teacher_labels_from_the_frames_and_speed_the_policy_sees():
+    """``teacher="pixels"``: ``expert_action`` is the pixel driver's label of this step's
+    frames at the true ego speed; following it clears a DOS1 train case (it reads 1.0 on
+    them, 10 episodes)."""
+    import pytest
+
+    from aegis.envs.pixel_driver import PixelDriver
+
+    env = AegisEnv("dos1", case=2, expert=True, teacher="pixels", action_repeat=4)
+    try:
+        check_env_specs(env)
+        env.set_seed(0)
+        ref = PixelDriver("dos1", env.core.cameras)
+
+        def follow(td):
+            want = ref.teach(td["pixels"].numpy(), float(td["ego_speed"]))
+            assert float(td["expert_action"]) == pytest.approx(want, abs=1e-6)
+            td["action"] = td["expert_action"].clone()
+            return td
+
+        r = env.rollout(200, follow)
+        assert bool(r["next", "goal"][-1]) and not bool(r["next", "collision"].any())
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="teacher must be one of"):
+        AegisEnv("dos1", expert=True, teacher="oracle")
+    with pytest.raises(ValueError, match="DOS scenarios only"):
+        AegisEnv("left_turn", expert=True, teacher="pixels")

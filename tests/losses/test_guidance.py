@@ -403,10 +403,8 @@ def test_cam_method_runs_for_ppo():
     assert isinstance(loss.guidance.source, CAMTarget) and loss.guidance.source.out_key == "loc"
 
 
-def _ppo_demo_loss(weight: float, form: str = "mean"):
-    from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
-
-    cfg = {
+def _ppo_demo_cfg(weight: float, form: str = "mean") -> dict:
+    return {
         **CFG,
         "method": "vanilla",
         "algo": "ppo",
@@ -422,6 +420,12 @@ def _ppo_demo_loss(weight: float, form: str = "mean"):
             "demo_form": form,
         },
     }
+
+
+def _ppo_demo_loss(weight: float, form: str = "mean"):
+    from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
+
+    cfg = _ppo_demo_cfg(weight, form)
     actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
     loss = make_ppo_loss(cfg, actor, critic)
     loss.gae = make_gae(cfg, critic)  # kept beside the loss for the tests' batches
@@ -547,3 +551,27 @@ def test_ppo_demo_term_on_a_sample_fits_the_mean_and_shrinks_the_spread():
     assert head.grad[1] > 0  # gradient descent lowers the scale's pre-activation
     with pytest.raises(ValueError, match="demo_form"):
         _ppo_demo_loss(1.0, form="median")
+
+
+def test_ppo_demo_weight_decays_to_zero_and_is_checkpointed():
+    from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
+
+    torch.manual_seed(0)
+    _, _, loss = _ppo_demo_loss(2.0)
+    assert loss.demo_weight == 2.0  # demo_updates None: constant
+    cfg = _ppo_demo_cfg(2.0)
+    cfg["loss"]["demo_updates"] = 4
+    actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
+    decaying = make_ppo_loss(cfg, actor, critic)
+    decaying.gae = make_gae(cfg, critic)
+    td = _ppo_batch(actor, decaying)
+    weights = []
+    for _ in range(5):
+        out = decaying(td)
+        weights.append(decaying.demo_weight)
+        assert torch.allclose(out["loss_demo"], weights[-1] * out["demo_mse"], atol=1e-6)
+        decaying.step()
+    assert weights == [2.0, 1.5, 1.0, 0.5, 0.0]
+    assert int(decaying.state_dict()["demo_updates_done"]) == 5
+    with pytest.raises(ValueError, match="demo_updates"):
+        make_ppo_loss({**cfg, "loss": {**cfg["loss"], "demo_updates": 0}}, actor, critic)

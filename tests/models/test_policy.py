@@ -120,3 +120,16 @@ def test_ppo_head_bounded_scale():
     assert s_free.min() >= 1e-3 and s_cap.min() >= 1e-3 and s_cap.max() <= 0.6
     with pytest.raises(ValueError, match="max_scale"):
         PPOPolicyHead(10, max_scale=1e-4)
+
+
+def test_ppo_head_with_one_learned_std_for_all_states():
+    torch.manual_seed(0)
+    head = PPOPolicyHead(10, hidden=8, state_scale=False)
+    loc, scale, _ = head(torch.randn(5, 10))
+    assert loc.shape == scale.shape == (5, 1)
+    assert torch.allclose(scale, scale[0].expand_as(scale))  # the same for every state
+    assert scale[0].item() == pytest.approx(0.6941, abs=1e-3)  # as the per-state head starts
+    scale.sum().backward()
+    assert head.shared_scale.state_independent_scale.grad is not None
+    with pytest.raises(ValueError, match="state_scale"):
+        PPOPolicyHead(10, max_scale=0.6, state_scale=False)

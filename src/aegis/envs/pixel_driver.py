@@ -150,13 +150,31 @@ class PixelDriver:
         # DOS: cautious speed, brake for anything in its lane ahead
         gap = self._nearest_in(pts, 30.0, 1.3)
         self._track(gap)
+        return self._command(self._dos_accel(pts, v))
+
+    def _dos_accel(self, pts: np.ndarray, v: float) -> float:
+        """DOS: brake for anything in its lane ahead in time to stop 2 m short; 5 m/s beside
+        road users near the road (the occluders), 8 m/s otherwise [m/s²]."""
+        gap = self._nearest_in(pts, 30.0, 1.3)
         if math.isfinite(gap):
             room = gap - 2.25 - 2.0  # front bumper to a 2 m margin [m]
             if room < 1.0:
-                return self._command(-self.max_brake)
+                return -self.max_brake
             need = v * v / (2.0 * room)
             if need > 1.0:
-                return self._command(-1.3 * need)
-        # slow down beside road users near the road (occluders), cruise otherwise
+                return -1.3 * need
         near = self._nearest_in(pts, 25.0, 6.0)
-        return self._command(self._hold(5.0 if math.isfinite(near) else 8.0))
+        return 1.5 * ((5.0 if math.isfinite(near) else 8.0) - v)
+
+    def teach(self, frames: np.ndarray, speed: float) -> float:
+        """The DOS driver's action in [-1, 1] for these frames ``(n_cams, H, W)`` at the
+        ego's true ``speed`` [m/s]: a label for someone else's state (DAgger), a function of
+        what the student's cameras and speedometer show, nothing more. No episode state is
+        read or changed."""
+        if self.family != "dos":
+            raise ValueError(f"teach() labels DOS scenarios only, got {self.family!r}")
+        a = min(
+            max(self._dos_accel(self.road_user_points(frames), speed), -self.max_brake),
+            self.max_accel,
+        )
+        return float(a / self.max_accel if a >= 0 else a / self.max_brake)

@@ -20,9 +20,12 @@ from torchrl.envs import EnvBase
 
 from aegis.envs import classes as C
 from aegis.envs.core import ATTENTION_SIZE, DISTANCE_MAX, POLICY_SIZE, TTC_MAX, DrivingCore
+from aegis.envs.pixel_driver import PixelDriver
 from aegis.envs.scenarios import make_scenario
 
 REWARD_TERMS = ("goal", "collision", "idle", "gap")
+#: who labels ``expert_action`` (AegisEnv ``teacher``)
+TEACHERS = ("scripted", "pixels")
 
 
 class AegisEnv(EnvBase):
@@ -36,7 +39,11 @@ class AegisEnv(EnvBase):
         config: scenario config overrides.
         fixed_action: replace actions by this value (fixed-action evaluation).
         attention: also emit ``attention_pixels`` at 72×128.
-        expert: also emit ``expert_action``, the scripted driver's action in [−1, 1].
+        expert: also emit ``expert_action``, the teacher's action in [−1, 1].
+        teacher: who labels ``expert_action``: ``"scripted"`` (the scenario's scripted
+            driver, privileged simulator state: it sees through occluders) or ``"pixels"``
+            (DOS only: :meth:`~aegis.envs.pixel_driver.PixelDriver.teach` on this step's
+            camera frames and the true ego speed — what the policy itself observes).
         action_repeat: SUMO steps per action (see :class:`~aegis.envs.core.DrivingCore`).
         device: torch device of the emitted tensors.
     """
@@ -51,9 +58,14 @@ class AegisEnv(EnvBase):
         fixed_action: float | None = None,
         attention: bool = False,
         expert: bool = False,
+        teacher: str = "scripted",
         action_repeat: int = 1,
         device: str | torch.device = "cpu",
     ) -> None:
+        if teacher not in TEACHERS:
+            raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
+        if teacher == "pixels" and not scenario.startswith("dos"):
+            raise ValueError(f"the pixel teacher labels DOS scenarios only, got {scenario!r}")
         super().__init__(device=device, batch_size=torch.Size([]))
         self.scenario_name = scenario
         self.scenario = make_scenario(scenario, town=town, case=case, config=config)
@@ -65,6 +77,9 @@ class AegisEnv(EnvBase):
         )
         self.attention = attention
         self.expert = expert
+        self._pixel_teacher = (
+            PixelDriver(scenario, self.core.cameras) if teacher == "pixels" else None
+        )
         n = len(self.core.cameras)
         f32 = torch.float32
         obs = {
@@ -122,7 +137,10 @@ class AegisEnv(EnvBase):
         if self.attention:
             out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(self.device)
         if self.expert:
-            a = self.core.expert_action()
+            if self._pixel_teacher is None:
+                a = self.core.expert_action()
+            else:
+                a = self._pixel_teacher.teach(obs["pixels"], info["ego_speed"])
             out["expert_action"] = torch.tensor([a], dtype=torch.float32, device=self.device)
         return out
 

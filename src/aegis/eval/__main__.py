@@ -1,5 +1,6 @@
-"""``python -m aegis.eval RUN_DIR [--town test|train] [--fixed-action 0.6] [--episodes N]``:
-the run's kept actor evaluated; ``RUN_DIR/eval/<town>[-fixed0p6].json`` and ``.md``."""
+"""``python -m aegis.eval RUN_DIR [--town test|train] [--fixed-action 0.6] [--episodes N]
+[--sampled]``: the run's kept actor evaluated; ``RUN_DIR/eval/<town>[-fixed0p6][-sampled]``
+``.json`` and ``.md``."""
 
 from __future__ import annotations
 
@@ -20,6 +21,11 @@ def main(argv: list[str] | None = None) -> int:
         "--corruption", type=float, default=0.0, help="noisier masks at this level in [0, 1]"
     )
     p.add_argument("--no-attention", action="store_true", help="driving metrics only")
+    p.add_argument(
+        "--sampled",
+        action="store_true",
+        help="drive the policy's samples (PPO's stochastic policy) instead of its mean",
+    )
     p.add_argument("--out", type=Path, default=None, help="output path without suffix")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -37,10 +43,11 @@ def main(argv: list[str] | None = None) -> int:
             fixed_action=args.fixed_action,
             attention=not args.no_attention,
             corruption=args.corruption,
+            sampled=args.sampled,
         )
     except (FileNotFoundError, ValueError, RuntimeError) as err:
         p.exit(2, f"python -m aegis.eval: error: {err}\n")
-    tag = output_tag(args.town, args.fixed_action, args.corruption)
+    tag = output_tag(args.town, args.fixed_action, args.corruption, args.sampled)
     js, md = write(res, args.out or args.run_dir / "eval" / tag)
     logging.info("%s\nwrote %s and %s", to_markdown(res), js, md)
     return 0

@@ -70,9 +70,9 @@ def attention_metrics(rollout, *, grid: tuple[int, int], cameras: int) -> dict[s
 
 
 def evaluate_policy(cfg: dict[str, Any], actor, *, attention: bool = True, **setting) -> dict:
-    """Deterministic episodes of ``actor`` (a TensorDictModule writing ``action`` and
-    ``machine_attention``; ``setting``: town, episodes, fixed action, corruption, seed — see
-    :func:`rollouts`); returns ``{"episodes": [...], "mean": {...}, "focus": {...},
+    """Episodes of ``actor`` (a TensorDictModule writing ``action`` and
+    ``machine_attention``; ``setting``: town, episodes, fixed action, corruption, seed,
+    sampled — see :func:`rollouts`); returns ``{"episodes": [...], "mean": {...}, "focus": {...},
     "human_focus": {...}, "seconds": s}``. ``attention`` also computes the attention
     statistics (renders the 72×128 frames and runs the human-attention network each step)."""
     t0 = time.perf_counter()
@@ -96,6 +96,7 @@ def rollouts(
     attention: bool = True,
     corruption: float = 0.0,
     seed: int | None = None,
+    sampled: bool = False,
 ) -> Iterator[tuple[int | None, TensorDictBase]]:
     """The evaluation episodes as ``(DOS case or None, rollout)`` pairs; the env is opened
     here and closed when the iteration ends.
@@ -112,6 +113,9 @@ def rollouts(
             (:class:`~aegis.envs.corruption.MaskCorruption`, seeded like the env).
         seed: env seed (default: the run's seed + 10,000 in the test town, + 20,000 in the
             train town, so no evaluation replays a training episode's seed).
+        sampled: drive the policy's samples (``ExplorationType.RANDOM``, torch seeded with
+            ``seed``) instead of its deterministic action: for PPO the stochastic policy the
+            objective trained; a TD3 actor is deterministic either way.
     """
     if town not in ("train", "test"):
         raise ValueError(f"town must be 'train' or 'test', got {town!r}")
@@ -134,11 +138,14 @@ def rollouts(
 
             env.append_transform(HumanAttention(grid=machine_grid(cfg)))
         env.set_seed(seed)
+        if sampled:
+            torch.manual_seed(seed)
+        mode = ExplorationType.RANDOM if sampled else ExplorationType.DETERMINISTIC
         max_steps = episode_steps(env)
         for case in cases:
             if case is not None:
                 env.base_env.scenario.case = case
-            with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+            with set_exploration_type(mode), torch.no_grad():
                 r = env.rollout(max_steps, actor, break_when_any_done=True)
             yield case, r
     finally:

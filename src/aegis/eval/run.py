@@ -64,6 +64,7 @@ def evaluate_run(run: Path, *, town: str = "test", **setting) -> dict[str, Any]:
     cfg, actor, meta = load_actor(run)
     res = evaluate_policy(cfg, actor, town=town, **setting)
     res["corruption"] = setting.get("corruption", 0.0)
+    res["policy"] = "sampled" if setting.get("sampled") else "deterministic"
     return report(cfg, res, run=run, town=town, fixed_action=setting.get("fixed_action"), kept=meta)
 
 
@@ -90,13 +91,18 @@ def report(
     }
 
 
-def output_tag(town: str, fixed_action: float | None = None, corruption: float = 0.0) -> str:
-    """File stem of an evaluation: ``test``, ``test-fixed0p6``, ``train-corrupt0p2`` …"""
+def output_tag(
+    town: str, fixed_action: float | None = None, corruption: float = 0.0, sampled: bool = False
+) -> str:
+    """File stem of an evaluation: ``test``, ``test-fixed0p6``, ``train-corrupt0p2``,
+    ``train-sampled`` …"""
     tag = town
     if fixed_action is not None:
         tag += "-fixed" + f"{fixed_action:g}".replace(".", "p")
     if corruption:
         tag += "-corrupt" + f"{corruption:g}".replace(".", "p")
+    if sampled:
+        tag += "-sampled"
     return tag
 
 
@@ -109,7 +115,8 @@ def to_markdown(res: dict[str, Any]) -> str:
     lines = [
         f"# {res['scenario']} · {res['algo']} · {res['method']} · seed {res['seed']}",
         "",
-        f"{res['town']} town, {setting}, {len(res['episodes'])} episodes "
+        f"{res['town']} town, {setting}, {res.get('policy', 'deterministic')} policy, "
+        f"{len(res['episodes'])} episodes "
         f"({res['seconds']:.1f} s); actor kept at {res['kept_at_frames']} decisions "
         f"(train-town success {res['kept_train_success']}).",
         "",

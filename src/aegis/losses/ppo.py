@@ -47,6 +47,11 @@ class GuidedPPOLoss(ClipPPOLoss):
               ±(1 − 1e-3)) under the policy's distribution.
 
             ``demo_mse`` is the deterministic action's squared distance whatever the form.
+        demo_updates: ``None``: the demonstration term keeps its weight; a number: its weight
+            falls linearly from ``demo_bc`` to 0 over that many updates (:meth:`step`), so the
+            scripted driver starts the policy and PPO alone finishes it. The scripted driver
+            sees through occluders; a camera policy that copies its mean is pinned to a
+            cruise it cannot justify, and PPO then buys caution with spread instead.
         **kwargs: :class:`ClipPPOLoss` keyword arguments.
     """
 
@@ -59,17 +64,22 @@ class GuidedPPOLoss(ClipPPOLoss):
         ttc: TTCLoss | None,
         demo_bc: float = 0.0,
         demo_form: str = "mean",
+        demo_updates: int | None = None,
         **kwargs,
     ) -> None:
         if demo_bc < 0:
             raise ValueError(f"demo_bc must be >= 0, got {demo_bc!r}")
         if demo_form not in DEMO_FORMS:
             raise ValueError(f"demo_form must be one of {DEMO_FORMS}, got {demo_form!r}")
+        if demo_updates is not None and demo_updates <= 0:
+            raise ValueError(f"demo_updates must be > 0 or None, got {demo_updates!r}")
         super().__init__(actor_network, critic_network, **kwargs)
         self.guidance = guidance
         self.ttc = ttc
         self.demo_bc = float(demo_bc)
         self.demo_form = demo_form
+        self.demo_updates = demo_updates
+        self.register_buffer("demo_updates_done", torch.zeros((), dtype=torch.long))
         self._actor_pass: tuple[TensorDictBase, torch.distributions.Distribution] | None = None
 
     def _get_cur_log_prob(self, tensordict: TensorDictBase, params=None):
@@ -80,8 +90,23 @@ class GuidedPPOLoss(ClipPPOLoss):
             self._actor_pass = (tensordict, dist)
         return log_prob, dist, is_composite
 
+    @property
+    def demo_weight(self) -> float:
+        """The demonstration term's weight now."""
+        if self.demo_updates is None:
+            return self.demo_bc
+        return self.demo_bc * max(0.0, 1.0 - int(self.demo_updates_done) / self.demo_updates)
+
+    def step(self) -> None:
+        """One gradient update done: advances the guidance window and the demonstration
+        decay (their counters are buffers: checkpointed with the loss)."""
+        if self.guidance is not None:
+            self.guidance.step()
+        self.demo_updates_done += 1
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        d_on = self.demo_bc > 0
+        weight = self.demo_weight
+        d_on = weight > 0
         if d_on and "expert_action" not in tensordict.keys():
             raise KeyError("demo_bc > 0 needs 'expert_action' in the batch (env expert=True)")
         self._actor_pass = None
@@ -113,7 +138,7 @@ class GuidedPPOLoss(ClipPPOLoss):
                 demo = (dist.rsample() - expert).pow(2).sum(-1).mean()
             else:
                 demo = mse
-            terms.update(loss_demo=self.demo_bc * demo, demo_mse=mse.detach())
+            terms.update(loss_demo=weight * demo, demo_mse=mse.detach())
         for k, v in terms.items():
             out.set(k, v)
         return out

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import torch
+from tensordict.nn import AddStateIndependentNormalScale
 from torch import nn
 
 from aegis.envs.classes import NUM_CLASSES
@@ -218,6 +219,12 @@ class PPOPolicyHead(nn.Module):
             (with a wide std, tanh turns the samples into full brake / full throttle, and a
             full brake here is 8 m/s² against 3 m/s² of throttle: the sampled driver is a
             slower one).
+        state_scale: ``True``: the std is an output of the head, per state; ``False``: one
+            learned std for every state (tensordict's ``AddStateIndependentNormalScale``,
+            exp mapping, starting at softplus(0) as the per-state one does): the
+            Stable-Baselines3 and TorchRL sota PPO layout. A per-state std lets PPO buy
+            caution where it is needed with noise alone (random full brakes near a
+            junction) instead of with the mean that is evaluated.
     """
 
     def __init__(
@@ -227,15 +234,27 @@ class PPOPolicyHead(nn.Module):
         hidden: int = 256,
         min_scale: float = 1e-3,
         max_scale: float | None = None,
+        state_scale: bool = True,
     ) -> None:
         super().__init__()
         if max_scale is not None and max_scale <= min_scale:
             raise ValueError(f"max_scale must be > min_scale ({min_scale}), got {max_scale!r}")
-        self.head = mlp(features, hidden, 2)
+        if max_scale is not None and not state_scale:
+            raise ValueError("max_scale bounds a per-state std: it needs state_scale=True")
+        self.head = mlp(features, hidden, 2 if state_scale else 1)
         self.ttc_head = mlp(features, hidden // 2, 1)
         self.min_scale, self.max_scale = min_scale, max_scale
+        self.shared_scale = None
+        if not state_scale:
+            init = math.log(math.log(2.0) + min_scale)  # softplus(0) + min_scale
+            self.shared_scale = AddStateIndependentNormalScale(
+                1, scale_mapping="exp", scale_lb=min_scale, init_value=init
+            )
 
     def forward(self, features: torch.Tensor):
+        if self.shared_scale is not None:
+            loc, scale = self.shared_scale(self.head(features))
+            return loc, scale, TTC_RANGE * torch.sigmoid(self.ttc_head(features))
         loc, raw = self.head(features).chunk(2, dim=-1)
         if self.max_scale is None:
             scale = nn.functional.softplus(raw) + self.min_scale

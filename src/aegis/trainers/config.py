@@ -28,6 +28,8 @@ _COMMON: dict[str, Any] = {
         "frames": 3,
         "action_repeat": 1,  # SUMO steps (0.1 s) per policy decision
         "scenario_config": {},
+        # who labels expert_action: scripted (privileged) | pixels (DOS: the pixel driver)
+        "teacher": "scripted",
     },
     "network": {"channels": [6, 16], "d": 12, "hidden": 256},
     "attention": {"grid": None, "switch_off": True},  # maps on the machine grid; off after window
@@ -118,17 +120,21 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         # (deterministic action) | sample (a policy sample: shrinks the spread) | nll
         "demo_bc": 0.0,
         "demo_form": "mean",
+        # updates over which the demonstration weight falls linearly to 0 (None = constant)
+        "demo_updates": None,
     },
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}
 # PPO trunk: trunk_features > 0 = Linear → LayerNorm → tanh after the encoder (0 = the raw
 # encoder output); speed_input appends the ego speed to the features (PPOTrunk); max_scale
-# bounds the policy's pre-tanh std (None = unbounded; PPOPolicyHead)
+# bounds the policy's pre-tanh std (None = unbounded; PPOPolicyHead); state_scale: false =
+# one learned std for all states (SB3 / TorchRL sota) instead of one per state
 PPO_DEFAULTS["network"] = {
     **PPO_DEFAULTS["network"],
     "trunk_features": 0,
     "speed_input": False,
     "max_scale": None,
+    "state_scale": True,
 }
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}

@@ -59,6 +59,7 @@ def make_env(
         fixed_action=fixed_action,
         attention=cfg["method"] == "aegis" if attention is None else attention,
         expert=expert_labels(cfg),
+        teacher=e.get("teacher", "scripted"),
         action_repeat=e.get("action_repeat", 1),
     )
     return TransformedEnv(
@@ -198,7 +199,12 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
         out_keys=["features", "machine_attention"],
     )
     head = TensorDictModule(
-        PPOPolicyHead(trunk.out_features, hidden=hidden, max_scale=n.get("max_scale")),
+        PPOPolicyHead(
+            trunk.out_features,
+            hidden=hidden,
+            max_scale=n.get("max_scale"),
+            state_scale=n.get("state_scale", True),
+        ),
         in_keys=["features"],
         out_keys=["loc", "scale", "ttc_pred"],
     )
@@ -235,6 +241,7 @@ def make_ppo_loss(
         normalize_advantage=True,
         demo_bc=demo_weight(cfg),
         demo_form=lc.get("demo_form", "mean"),
+        demo_updates=lc.get("demo_updates"),
     )
     return loss
 

@@ -76,8 +76,7 @@ def ppo_epochs(
             total.backward()
             torch.nn.utils.clip_grad_norm_(loss.parameters(), max_grad_norm)
             opt.step()
-            if loss.guidance is not None:
-                loss.guidance.step()
+            loss.step()
             n += 1
     return n, out
 
@@ -138,6 +137,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             p.timers["update"] += time.perf_counter() - t0
             metrics = {f"losses/{k}": float(out[k].detach()) for k in _TERMS}
             metrics["losses/demo_mse"] = float(out["demo_mse"])
+            metrics["losses/demo_weight"] = loss.demo_weight
             # the policy's spread (pre-tanh std): wide, the sampled driver that collects and
             # the deterministic one that is evaluated are different drivers
             metrics["train/policy_scale"] = float(batch["scale"].mean())
