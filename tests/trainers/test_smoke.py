@@ -144,6 +144,14 @@ def test_ppo_entry_point(tmp_path):
     assert test["kept_at_frames"] == 128
     report = json.loads((run / "eval" / "test.json").read_text())
     assert sorted(e["case"] for e in report["episodes"]) == list(range(5, 25))
+    assert report["policy"] == "deterministic"
+    # the stochastic policy PPO trained, through aegis.eval
+    args = ["aegis.eval", run, "--town", "train", "--episodes", "1", "--sampled", "--no-attention"]
+    r = _run(list(map(str, args)))
+    assert r.returncode == 0, r.stderr[-3000:]
+    sampled = json.loads((run / "eval" / "train-sampled.json").read_text())
+    assert sampled["policy"] == "sampled" and len(sampled["episodes"]) == 1
+    assert "sampled policy" in (run / "eval" / "train-sampled.md").read_text()
 
 
 def test_unknown_scenario_exits_with_valid_list():

@@ -83,7 +83,9 @@ def evaluate_policy(cfg: dict[str, Any], actor, *, attention: bool = True, **set
         if attention:
             row.update(attention_metrics(r, grid=grid, cameras=cameras))
         rows.append(row)
-    return summarise(rows, seconds=time.perf_counter() - t0)
+    out = summarise(rows, seconds=time.perf_counter() - t0)
+    out["policy"] = "sampled" if setting.get("sampled") else "deterministic"
+    return out
 
 
 def rollouts(

@@ -64,7 +64,6 @@ def evaluate_run(run: Path, *, town: str = "test", **setting) -> dict[str, Any]:
     cfg, actor, meta = load_actor(run)
     res = evaluate_policy(cfg, actor, town=town, **setting)
     res["corruption"] = setting.get("corruption", 0.0)
-    res["policy"] = "sampled" if setting.get("sampled") else "deterministic"
     return report(cfg, res, run=run, town=town, fixed_action=setting.get("fixed_action"), kept=meta)
 
 
