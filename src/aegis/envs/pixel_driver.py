@@ -111,12 +111,19 @@ class PixelDriver:
         """Its belief about its own speed [m/s]."""
         return max(ASSUMED_START_SPEED[self.family] + self.speed_change, 0.0)
 
+    def _clamp(self, accel: float) -> float:
+        return min(max(accel, -self.max_brake), self.max_accel)
+
+    def _to_action(self, accel: float) -> float:
+        """An acceleration [m/s²] as an action in [-1, 1] (brake and throttle scaled apart)."""
+        a = self._clamp(accel)
+        return float(a / self.max_accel if a >= 0 else a / self.max_brake)
+
     def _command(self, accel: float) -> float:
-        a = min(max(accel, -self.max_brake), self.max_accel)
-        action = a / self.max_accel if a >= 0 else a / self.max_brake
+        a = self._clamp(accel)
         # it cannot go slower than standing still
         self.speed_change = max(self.speed_change + a * self.dt, -ASSUMED_START_SPEED[self.family])
-        return float(action)
+        return self._to_action(a)
 
     def _hold(self, v_target: float, gain: float = 1.5) -> float:
         return gain * (v_target - self.speed)
@@ -148,14 +155,18 @@ class PixelDriver:
                 return self._command(self.max_accel)
             return self._command(self._hold(0.0, gain=3.0))
         # DOS: cautious speed, brake for anything in its lane ahead
-        gap = self._nearest_in(pts, 30.0, 1.3)
+        gap = self._dos_gap(pts)
         self._track(gap)
-        return self._command(self._dos_accel(pts, v))
+        return self._command(self._dos_accel(pts, v, gap))
 
-    def _dos_accel(self, pts: np.ndarray, v: float) -> float:
-        """DOS: brake for anything in its lane ahead in time to stop 2 m short; 5 m/s beside
-        road users near the road (the occluders), 8 m/s otherwise [m/s²]."""
-        gap = self._nearest_in(pts, 30.0, 1.3)
+    def _dos_gap(self, pts: np.ndarray) -> float:
+        """Distance [m] to the nearest road user in its lane ahead (DOS)."""
+        return self._nearest_in(pts, 30.0, 1.3)
+
+    def _dos_accel(self, pts: np.ndarray, v: float, gap: float) -> float:
+        """DOS: brake for anything in its lane ahead (``gap`` [m], :meth:`_dos_gap`) in time
+        to stop 2 m short; 5 m/s beside road users near the road (the occluders), 8 m/s
+        otherwise [m/s²]."""
         if math.isfinite(gap):
             room = gap - 2.25 - 2.0  # front bumper to a 2 m margin [m]
             if room < 1.0:
@@ -173,8 +184,5 @@ class PixelDriver:
         read or changed."""
         if self.family != "dos":
             raise ValueError(f"teach() labels DOS scenarios only, got {self.family!r}")
-        a = min(
-            max(self._dos_accel(self.road_user_points(frames), speed), -self.max_brake),
-            self.max_accel,
-        )
-        return float(a / self.max_accel if a >= 0 else a / self.max_brake)
+        pts = self.road_user_points(frames)
+        return self._to_action(self._dos_accel(pts, speed, self._dos_gap(pts)))
