@@ -6,9 +6,11 @@ Part 1 times the guided TD3 update (critic step + actor step + soft target updat
 paper's networks, side by side: the naive layout (TorchRL's two independent critics under
 ``vmap``, contiguous memory) on 1 and 2 threads, then the optimised one the trainer uses (one
 critic encoder shared by the two Q heads, channels-last convolutions, the actor loss running
-Q1 only), and ``torch.compile`` (with ``--compile``). Part 2 runs a short real training run
-(TD3 on the left turn, AEGIS by default, one update per frame) and prints the share of
-wall-clock spent collecting (env + policy), in the attention network, and in updates.
+Q1 only, on π(s) and the demonstrated action with one critic encoder pass — the batch carries
+the recipe's demonstration labels), and ``torch.compile`` (with ``--compile``). Part 2 runs
+a short real training run (TD3 on the left turn, AEGIS by default, one update per frame) and
+prints the share of wall-clock spent collecting (env + policy), in the attention network,
+and in updates.
 Part 3 times a PPO minibatch on DOS (three cameras: a 7×56 token grid) with the policy and the
 value network on separate encoders (the earliest layout), on one shared trunk that the loss
 runs twice (policy, then value), and on one trunk pass per minibatch (the trainer's), and what
@@ -45,6 +47,9 @@ def _batch(b: int) -> TensorDict:
             "pixels": px,
             "action": torch.rand(b, 1) * 2 - 1,
             "ttc": torch.rand(b, 1) * 5,
+            # the recipe's demonstration term rates the scripted driver's label too
+            "expert_action": torch.rand(b, 1) * 2 - 1,
+            "demo": torch.ones(b, 1, dtype=torch.bool),
             "next": {
                 "pixels": torch.randint(0, 28, (b, 3, 45, 80), dtype=torch.uint8),
                 "reward": torch.randn(b, 1),

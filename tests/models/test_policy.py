@@ -70,6 +70,24 @@ def test_twin_critic_shape_and_independent_heads():
     assert out.shape == (4, 2) and not torch.allclose(out[:, 0], out[:, 1])
 
 
+@pytest.mark.parametrize("twin", [False, True])
+def test_critic_values_of_several_actions_equal_one_forward_each(twin):
+    """``values`` (one encoder pass for K actions per state) = ``forward`` on each action,
+    with leading batch dims, and the gradient reaches the actions."""
+    from aegis.models import TwinQValueNet
+
+    torch.manual_seed(0)
+    q = (TwinQValueNet if twin else QValueNet)(hidden=32)
+    px = torch.randint(0, 28, (2, 3, 3, 45, 80), dtype=torch.uint8)
+    acts = (torch.rand(4, 2, 3, 1) * 2 - 1).requires_grad_()
+    got = q.values(px, acts)
+    assert got.shape == (4, 2, 3, 2 if twin else 1)
+    for k in range(4):
+        torch.testing.assert_close(got[k], q(px, acts[k]), rtol=1e-5, atol=1e-6)
+    (g,) = torch.autograd.grad(got[..., 0].sum(), acts)
+    assert g.abs().min() > 0
+
+
 @pytest.mark.parametrize("cameras", [1, 3])
 def test_token_cells_sit_on_the_tokens_receptive_fields(cameras):
     from aegis.models.policy import AttentionEncoder, token_cells

@@ -87,6 +87,16 @@ class GuidedTD3Loss(TD3Loss):
         with params[0].to_module(self.qvalue_network, preserve_module_state=False):
             return self.qvalue_network(td).get(self.tensor_keys.state_action_value)
 
+    def _q_actions(
+        self, td: TensorDictBase, actions: torch.Tensor, params: TensorDictBase
+    ) -> torch.Tensor:
+        """Critic values ``(K, ..., n_twins)`` of ``K`` actions ``(K, ..., 1)`` in each state
+        of ``td``: the critic's ``values`` runs its encoder once for all K (the actor step
+        rates π(s) and the demonstrated action; the diagnostics rate a grid of actions)."""
+        obs = td.get(self.qvalue_network.in_keys[0])
+        with params[0].to_module(self.qvalue_network, preserve_module_state=False):
+            return self.qvalue_network.module.values(obs, actions)
+
     def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         if not self.twin_heads:
             return super().value_loss(tensordict)
@@ -137,12 +147,14 @@ class GuidedTD3Loss(TD3Loss):
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td = self.actor_network(td)
         # TD3's actor maximises Q1 only: run just the first critic (or head) on π(s)
-        demo = self._demo_batch(tensordict)
-        if demo is None:
+        demo = self._demo_active(tensordict)
+        if not demo:
             q1 = self._q(td, self._cached_detach_qvalue_network_params)[..., 0]
-        else:  # Q1 of π(s) and of the demonstrated action in one critic pass
-            both = torch.cat([td.select(*self.qvalue_network.in_keys), demo])
-            q1, q_demo = self._q(both, self._cached_detach_qvalue_network_params)[..., 0].chunk(2)
+        else:  # Q1 of π(s) and of the demonstrated action, one critic encoder pass
+            acts = torch.stack([td.get(self.tensor_keys.action), tensordict.get("expert_action")])
+            q1, q_demo = self._q_actions(td, acts, self._cached_detach_qvalue_network_params)[
+                ..., 0
+            ].unbind(0)
         loss_actor = self._reduce_loss(
             -q1, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict)
         )
@@ -154,7 +166,7 @@ class GuidedTD3Loss(TD3Loss):
             out["loss_actor"] = loss_actor
         if pre is not None:
             out["action_saturated"] = (pre.detach().abs() > 3.0).float().mean()
-        if demo is not None:
+        if demo:
             out.update(self._demo_terms(tensordict, td, q1, q_demo))
         else:
             out.update(loss_demo=zero.clone())
@@ -168,13 +180,9 @@ class GuidedTD3Loss(TD3Loss):
             out.update(loss_ttc=zero.clone(), mse_ttc=zero.clone())
         return TensorDict(out, [])
 
-    def _demo_batch(self, tensordict: TensorDictBase) -> TensorDictBase | None:
-        """The sample with the demonstrated actions, or None (term off or no demo flag)."""
-        if self.demo_bc == 0 or "demo" not in tensordict.keys():
-            return None
-        demo = tensordict.select(*self.qvalue_network.in_keys).clone(False)
-        demo.set(self.tensor_keys.action, tensordict.get("expert_action"))
-        return demo
+    def _demo_active(self, tensordict: TensorDictBase) -> bool:
+        """Whether the demonstration term runs on this sample (weight > 0, demo flags in it)."""
+        return self.demo_bc > 0 and "demo" in tensordict.keys()
 
     def _demo_terms(self, tensordict, td, q1, q_demo) -> dict[str, torch.Tensor]:
         keep = tensordict.get("demo").reshape(q1.shape)

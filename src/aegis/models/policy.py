@@ -286,9 +286,12 @@ class QValueNet(nn.Module):
         self.head = mlp(features + 1, hidden, 1)
 
     def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        e, _, lead = self.encoder(pixels)
-        q = self.head(torch.cat([self.trunk(e), action.reshape(-1, 1)], dim=-1))
-        return q.reshape(*lead, 1)
+        return self.values(pixels, action[None])[0]
+
+    def values(self, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q of ``K`` actions per state with one encoder pass: ``actions`` ``(K, *lead, 1)``
+        → ``(K, *lead, 1)``."""
+        return _q_of_actions(self, pixels, actions, self.head)
 
 
 class TwinQValueNet(nn.Module):
@@ -307,7 +310,22 @@ class TwinQValueNet(nn.Module):
         self.heads = nn.ModuleList([mlp(features + 1, hidden, 1) for _ in range(2)])
 
     def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        e, _, lead = self.encoder(pixels)
-        x = torch.cat([self.trunk(e), action.reshape(-1, 1)], dim=-1)
-        q = torch.cat([h(x) for h in self.heads], dim=-1)
-        return q.reshape(*lead, 2)
+        return self.values(pixels, action[None])[0]
+
+    def values(self, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``(Q1, Q2)`` of ``K`` actions per state with one encoder pass: ``actions``
+        ``(K, *lead, 1)`` → ``(K, *lead, 2)``."""
+        return _q_of_actions(
+            self, pixels, actions, lambda x: torch.cat([h(x) for h in self.heads], dim=-1)
+        )
+
+
+def _q_of_actions(net, pixels: torch.Tensor, actions: torch.Tensor, heads) -> torch.Tensor:
+    """``heads`` on [trunk(encoder(pixels)), a] for each of the ``K`` actions ``(K, *lead, 1)``
+    of every state: the encoder and the trunk run once, the heads on K·B rows."""
+    e, _, lead = net.encoder(pixels)
+    f = net.trunk(e)  # (B, features)
+    k = actions.shape[0]
+    x = torch.cat([f.expand(k, *f.shape), actions.reshape(k, -1, 1)], dim=-1)
+    q = heads(x)  # (K, B, n_heads)
+    return q.reshape(k, *lead, q.shape[-1])

@@ -150,17 +150,9 @@ def q_action_spread(loss, sample, actions: tuple[float, ...] = (-1.0, 0.0, 1.0))
     value depends on the action. Near 0 (against |Q|) the actor's gradient is noise — the
     left turn's critic read 0.3 on Q ≈ 20 when the actor slid to full brake."""
     with torch.no_grad():
-        td = sample.select(*loss.qvalue_network.in_keys, strict=False)
-        a = td.get(loss.tensor_keys.action)
-        q = torch.stack(
-            [
-                loss._q(
-                    td.set(loss.tensor_keys.action, torch.full_like(a, v)),
-                    loss.qvalue_network_params,
-                )[..., 0]
-                for v in actions
-            ]
-        )
+        a = sample.get(loss.tensor_keys.action)
+        grid = torch.stack([torch.full_like(a, v) for v in actions])
+        q = loss._q_actions(sample, grid, loss.qvalue_network_params)[..., 0]
     return float((q.amax(0) - q.amin(0)).mean())
 
 
