@@ -87,9 +87,9 @@ def updates_per_second(
         enc = actor.module.encoder
         enc.memory_format = torch.contiguous_format
         enc.conv.to(memory_format=torch.contiguous_format)
-    if compile_:
-        actor.module = torch.compile(actor.module)
-        critic.module = torch.compile(critic.module)
+    if compile_:  # the networks' entry points the loss calls (the critic's forward uses values)
+        actor.module.forward = torch.compile(actor.module.forward)
+        critic.module.values = torch.compile(critic.module.values)
     loss = make_td3_loss(cfg, actor, critic, spec)
     upd = SoftUpdate(loss, tau=0.001)
     pa = [p for p in loss.actor_network_params.values(True, True) if p.requires_grad]
