@@ -268,7 +268,30 @@ def _trunk(i: int, features: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(i, features), nn.LayerNorm(features), nn.Tanh())
 
 
-class QValueNet(nn.Module):
+class _PixelCritic(nn.Module):
+    """Q(pixels, action) as heads on [trunk(encoder(pixels)), action]; subclasses build
+    ``encoder``, ``trunk`` and the heads (:meth:`_heads`)."""
+
+    encoder: AttentionEncoder
+    trunk: nn.Module
+
+    def _heads(self, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.values(pixels, action[None])[0]
+
+    def values(self, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q of ``K`` actions per state: ``actions`` ``(K, *lead, 1)`` → ``(K, *lead,
+        n_heads)``. The encoder and the trunk run once, the heads on K·B rows."""
+        e, _, lead = self.encoder(pixels)
+        f = self.trunk(e)  # (B, features)
+        k = actions.shape[0]
+        q = self._heads(torch.cat([f.expand(k, *f.shape), actions.reshape(k, -1, 1)], dim=-1))
+        return q.reshape(k, *lead, q.shape[-1])
+
+
+class QValueNet(_PixelCritic):
     """Critic ``Q(pixels, action)`` with the same encoder style (one per TD3 twin; TorchRL
     runs the twins under ``vmap``, so the encoder keeps the default memory format).
 
@@ -285,16 +308,11 @@ class QValueNet(nn.Module):
         self.trunk = _trunk(self.encoder.out_features, features)
         self.head = mlp(features + 1, hidden, 1)
 
-    def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.values(pixels, action[None])[0]
-
-    def values(self, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Q of ``K`` actions per state with one encoder pass: ``actions`` ``(K, *lead, 1)``
-        → ``(K, *lead, 1)``."""
-        return _q_of_actions(self, pixels, actions, self.head)
+    def _heads(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(x)
 
 
-class TwinQValueNet(nn.Module):
+class TwinQValueNet(_PixelCritic):
     """Twin critic ``(Q1, Q2)(pixels, action)`` sharing one encoder and trunk (the authors'
     critic shares the encoder; the trunk is :class:`QValueNet`'s).
 
@@ -309,23 +327,5 @@ class TwinQValueNet(nn.Module):
         self.trunk = _trunk(self.encoder.out_features, features)
         self.heads = nn.ModuleList([mlp(features + 1, hidden, 1) for _ in range(2)])
 
-    def forward(self, pixels: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.values(pixels, action[None])[0]
-
-    def values(self, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """``(Q1, Q2)`` of ``K`` actions per state with one encoder pass: ``actions``
-        ``(K, *lead, 1)`` → ``(K, *lead, 2)``."""
-        return _q_of_actions(
-            self, pixels, actions, lambda x: torch.cat([h(x) for h in self.heads], dim=-1)
-        )
-
-
-def _q_of_actions(net, pixels: torch.Tensor, actions: torch.Tensor, heads) -> torch.Tensor:
-    """``heads`` on [trunk(encoder(pixels)), a] for each of the ``K`` actions ``(K, *lead, 1)``
-    of every state: the encoder and the trunk run once, the heads on K·B rows."""
-    e, _, lead = net.encoder(pixels)
-    f = net.trunk(e)  # (B, features)
-    k = actions.shape[0]
-    x = torch.cat([f.expand(k, *f.shape), actions.reshape(k, -1, 1)], dim=-1)
-    q = heads(x)  # (K, B, n_heads)
-    return q.reshape(k, *lead, q.shape[-1])
+    def _heads(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([h(x) for h in self.heads], dim=-1)
