@@ -3,10 +3,10 @@
     python benchmarks/scenario_card.py [--scenarios dos1 left_turn] [--episodes 10] [--jobs 2]
         [--json card.json]
 
-For every scenario × town it drives: constant actions 0.3 / 0.6 / 1.0, full brake (−1), the
-scripted driver with privileged state (``expert``) and the pixel-only reference driver
-(``pixels``, :mod:`aegis.envs.pixel_driver`: it reads nothing but the policy's semantic
-camera frames and its own past commands). DOS rows run the 20
+For every scenario × town it drives: constant actions 1.0 / 0.6 / 0.3 / 0.0 (0 holds the
+speed), full brake (−1), the scripted driver with privileged state (``expert``) and the
+pixel-only reference driver (``pixels``, :mod:`aegis.envs.pixel_driver`: it reads nothing
+but the policy's semantic camera frames and its own past commands). DOS rows run the 20
 evaluation cases (cases 5–24), the other scenarios ``--episodes`` seeds. Each row prints
 success / collision rates and the mean return; DOS rows also print how long before the hidden
 actor reaches the conflict point it first becomes visible (time from its first visible pixel
@@ -24,7 +24,7 @@ import multiprocessing as mp
 import statistics
 import sys
 
-POLICIES = ("1.0", "0.6", "0.3", "-1", "expert", "pixels")
+POLICIES = ("1.0", "0.6", "0.3", "0.0", "-1", "expert", "pixels")
 SCENARIO_ORDER = ("car_following", "left_turn", "dos1", "dos2", "dos3", "dos4")
 
 

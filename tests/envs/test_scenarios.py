@@ -231,18 +231,31 @@ def _outcomes(core, policy, runs):
 
 @pytest.mark.parametrize("name", ["dos1", "dos2", "dos3", "dos4"])
 def test_blind_driving_fails_in_dos_and_the_scripted_driver_does_not(core_factory, name):
-    """Item 1 of the honest benchmark, on six evaluation cases: constant throttles crash in
-    most of them, the scripted driver reaches the goal, stopping never does."""
+    """Item 1 of the honest benchmark, on six evaluation cases: constant throttles — holding
+    the speed (0) among them — crash in most of them, the scripted driver reaches the goal,
+    stopping never does."""
     core = core_factory(name, town="test", case=5)
     runs = [(c, 0) for c in (5, 8, 11, 14, 17, 23)]
     expert = _outcomes(core, lambda c: c.expert_action(), runs)
     assert expert[0] == 6, expert
-    for throttle in (0.3, 1.0):
+    for throttle in (0.0, 0.3, 1.0):
         goals, crashes, ret = _outcomes(core, lambda c, a=throttle: a, runs)
         assert crashes >= 4, (throttle, goals, crashes)
         assert ret < expert[2]
     goals, crashes, ret = _outcomes(core, lambda c: -1.0, runs[:1])
     assert goals == 0 and crashes == 0 and -100.0 < ret < expert[2]
+
+
+@pytest.mark.parametrize("name", ["dos1", "dos2", "dos3", "dos4"])
+def test_holding_the_speed_never_passes_a_train_case(core_factory, name):
+    """The five cases PPO trains on: a driver that holds its speed (or creeps on at 0.1)
+    without looking reaches the goal in none of them, the scripted driver in all."""
+    core = core_factory(name, town="train", case=0)
+    runs = [(c, 0) for c in range(5)]
+    assert _outcomes(core, lambda c: c.expert_action(), runs)[0] == 5
+    for action in (0.0, 0.1):
+        goals, _, _ = _outcomes(core, lambda c, a=action: a, runs)
+        assert goals == 0, (action, goals)
 
 
 @pytest.mark.parametrize("name", ["car_following", "left_turn"])

@@ -78,3 +78,22 @@ def test_action_metrics_describe_the_collected_actions():
     assert m["train/action_full_throttle"] == pytest.approx(0.2)
     assert m["train/action_p50"] == pytest.approx(0.0)
     assert m["train/action_mean"] == pytest.approx(-0.1)
+
+
+def test_value_metrics_read_how_well_the_value_tracks_its_targets():
+    from tensordict import TensorDict
+
+    from aegis.trainers.loop import value_metrics
+
+    t = torch.tensor([-1.0, 0.0, 1.0, 2.0]).reshape(4, 1)
+
+    def ev(v):
+        td = TensorDict({"state_value": v, "value_target": t}, [4])
+        return value_metrics(td)["train/value_explained_variance"]
+
+    assert ev(t.clone()) == pytest.approx(1.0)  # exact
+    assert ev(t + 3.0) == pytest.approx(1.0)  # a constant offset is not variance
+    assert ev(torch.zeros_like(t)) == pytest.approx(0.0)  # a constant value explains nothing
+    assert ev(-t) == pytest.approx(-3.0)  # anti-correlated: worse than a constant
+    m = value_metrics(TensorDict({"state_value": torch.zeros_like(t), "value_target": t}, [4]))
+    assert m["train/value_target_mean"] == pytest.approx(0.5)

@@ -221,6 +221,21 @@ def action_metrics(batch: TensorDictBase) -> dict[str, float]:
     }
 
 
+def value_metrics(batch: TensorDictBase) -> dict[str, float]:
+    """How well PPO's value function tracks the targets GAE fits it to (``state_value`` and
+    ``value_target`` of a batch after GAE): explained variance 1 − Var(target − V) / Var(target)
+    (1 = exact, ≤ 0 = no better than a constant) and both means [reward units]."""
+    v = batch["state_value"].detach().reshape(-1).float()
+    t = batch["value_target"].detach().reshape(-1).float()
+    var = t.var() if t.numel() > 1 else torch.zeros(())
+    ev = float(1.0 - (t - v).var() / var) if float(var) > 0 else float("nan")
+    return {
+        "train/value_explained_variance": ev,
+        "train/value_mean": float(v.mean()),
+        "train/value_target_mean": float(t.mean()),
+    }
+
+
 def batch_metrics(
     stats: EpisodeStats,
     *,

@@ -40,6 +40,7 @@ from aegis.trainers.loop import (
     final_summary,
     show_progress,
     switch_off_targets,
+    value_metrics,
 )
 from aegis.trainers.progress import Progress
 
@@ -144,6 +145,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(p.stats, updates=p.updates, timers=p.timers, att=att))
             metrics.update(action_metrics(batch))
+            metrics.update(value_metrics(batch))
             # --- evaluate (train town, own episodes) and checkpoint (every batch: minutes)
             if p.eval_due():
                 metrics.update(p.evaluate(env, actor, cfg, att, collector))

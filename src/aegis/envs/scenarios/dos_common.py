@@ -11,7 +11,8 @@ leaves the occluder's shadow (the kerb of the ego's lane for a pedestrian, the s
 a vehicle) — it keeps adapting its speed to the ego, as CARLA's scenario runner adapts a
 hidden actor's start: it aims to reach the conflict point ``timing`` × the time the ego's
 box centre needs to get there, predicted from the ego's speed *and acceleration* (capped at
-the ego's top speed). From the commit point on it keeps its speed, whatever the ego does.
+the ego's top speed). From the commit point on it keeps the speed it committed with — on
+schedule for the meeting, floored at half its case speed — whatever the ego does.
 
 So a driver that ignores the cameras arrives with the actor, at any constant throttle, and
 crashes; a driver that slows near the occluders makes the actor emerge while it is still
@@ -38,6 +39,12 @@ from aegis.envs.world import Actors, WorldSnapshot
 N_CASES = 25
 TRAIN_CASES = tuple(range(5))
 EVAL_CASES = tuple(range(5, N_CASES))
+#: a committed actor keeps the speed it committed with, on schedule for the meeting; it is
+#: floored only at this share of the case's walking / driving speed, so that it does not
+#: crawl. (Floored at the full case speed, an actor whose schedule was slower — a coasting
+#: ego — ran ahead of it and crossed in front: holding the throttle at 0 reached the goal
+#: in 15–80 % of the cases of every DOS scenario.)
+COMMITTED_FLOOR = 0.5
 
 CaseSpec = int | Literal["train", "eval"]
 
@@ -332,7 +339,7 @@ class PedestrianDOS(DOSScenario):
             ego_s_conflict=s_conf_ego,
             timing=p["timing"],
             v_max=4.0,
-            v_min=p["ped_speed"],
+            v_min=COMMITTED_FLOOR * p["ped_speed"],
             accel=4.0,
             pedestrian=True,
             meet_at=2.25,
@@ -364,7 +371,7 @@ class VehicleDOS(DOSScenario):
             ego_s_conflict=s_conf_ego,
             timing=self.params["timing"],
             v_max=20.0,
-            v_min=self.params["hidden_speed"],
+            v_min=COMMITTED_FLOOR * self.params["hidden_speed"],
             accel=6.0,
             pedestrian=False,
             meet_at=0.0,
