@@ -224,11 +224,15 @@ def action_metrics(batch: TensorDictBase) -> dict[str, float]:
 def value_metrics(batch: TensorDictBase) -> dict[str, float]:
     """How well PPO's value function tracks the targets GAE fits it to (``state_value`` and
     ``value_target`` of a batch after GAE): explained variance 1 − Var(target − V) / Var(target)
-    (1 = exact, ≤ 0 = no better than a constant) and both means [reward units]."""
+    (1 = exact, ≤ 0 = no better than a constant) and both means [reward units].
+
+    ``ClipPPOLoss`` writes an ``explained_variance`` too, but of its last minibatch after the
+    epochs have fitted it; this one is the value *before* the batch's updates, over the whole
+    batch: how well it predicts returns it has not been fitted to."""
     v = batch["state_value"].detach().reshape(-1).float()
     t = batch["value_target"].detach().reshape(-1).float()
-    var = t.var() if t.numel() > 1 else torch.zeros(())
-    ev = float(1.0 - (t - v).var() / var) if float(var) > 0 else float("nan")
+    var = float(t.var()) if t.numel() > 1 else 0.0
+    ev = 1.0 - float((t - v).var()) / var if var > 0 else float("nan")
     return {
         "train/value_explained_variance": ev,
         "train/value_mean": float(v.mean()),
