@@ -4,7 +4,8 @@
         [--json card.json]
 
 For every scenario × town it drives: constant actions 1.0 / 0.6 / 0.3 / 0.0 (0 holds the
-speed), full brake (−1), the scripted driver with privileged state (``expert``) and the
+speed), full brake (−1), the scripted driver with privileged state (``expert``), the same
+driver counting only the actors the cameras showed (``seen``, DOS only) and the
 pixel-only reference driver (``pixels``, :mod:`aegis.envs.pixel_driver`: it reads nothing
 but the policy's semantic camera frames and its own past commands). DOS rows run the 20
 evaluation cases (cases 5–24), the other scenarios ``--episodes`` seeds. Each row prints
@@ -24,7 +25,7 @@ import multiprocessing as mp
 import statistics
 import sys
 
-POLICIES = ("1.0", "0.6", "0.3", "0.0", "-1", "expert", "pixels")
+POLICIES = ("1.0", "0.6", "0.3", "0.0", "-1", "expert", "seen", "pixels")
 SCENARIO_ORDER = ("car_following", "left_turn", "dos1", "dos2", "dos3", "dos4")
 
 
@@ -45,6 +46,8 @@ def _run(job: tuple[str, str, int, tuple[str, ...]]) -> dict:
     rows = {}
     try:
         for pol in policies:
+            if pol == "seen" and not dos:
+                continue  # the camera-only scripted driver is DOS's
             out = {"goal": [], "collision": [], "return": [], "warning": []}
             driver = PixelDriver(name, core.cameras) if pol == "pixels" else None
             for case, seed in runs:
@@ -57,6 +60,8 @@ def _run(job: tuple[str, str, int, tuple[str, ...]]) -> dict:
                 while True:
                     if pol == "expert":
                         a = core.expert_action()
+                    elif pol == "seen":
+                        a = core.expert_action(seen_only=True)
                     elif driver is not None:
                         a = driver.act(obs["pixels"])
                     else:
@@ -99,9 +104,12 @@ def format_card(results: list[dict]) -> str:
     ]
     for res in results:
         for pol, row in res["rows"].items():
-            label = {"expert": "scripted", "pixels": "pixel-only", "-1": "full brake"}.get(
-                pol, f"constant {pol}"
-            )
+            label = {
+                "expert": "scripted",
+                "seen": "scripted, cameras only",
+                "pixels": "pixel-only",
+                "-1": "full brake",
+            }.get(pol, f"constant {pol}")
             warn = ""
             if row["warning"] is not None:
                 warn = f"{row['warning']:.1f} ({row['seen']}/{row['n']} cases)"

@@ -32,7 +32,8 @@ def core_factory():
             c.close()
         made.clear()
         instance = kw.pop("instance", False)
-        core = DrivingCore(make_scenario(name, **kw), instance=instance)
+        repeat = kw.pop("action_repeat", 1)
+        core = DrivingCore(make_scenario(name, **kw), instance=instance, action_repeat=repeat)
         made.append(core)
         return core
 
@@ -297,3 +298,39 @@ def test_blind_driver_does_equally_well_in_both_towns(core_factory, name):
         goals, _, _ = _outcomes(core, lambda c: 1.0, runs)
         rates.append(goals / len(runs))
     assert abs(rates[0] - rates[1]) <= 0.25, rates
+
+
+@pytest.mark.parametrize("name", ["dos1", "dos2", "dos3", "dos4"])
+def test_the_camera_only_scripted_driver_passes_the_train_cases(core_factory, name):
+    """The demonstrations PPO learns DOS from: the scripted driver counting only the actors
+    the cameras showed (and slowing near the conflict point) reaches the goal in the five
+    train cases at PPO's 0.4 s decisions."""
+    core = core_factory(name, town="train", case=0, instance=True, action_repeat=4)
+    runs = [(c, 0) for c in range(5)]
+    assert _outcomes(core, lambda c: c.expert_action(seen_only=True), runs)[0] == 5
+
+
+def test_the_camera_only_driver_ignores_the_pedestrian_behind_the_van(core_factory):
+    """DOS1: at some decision before the hidden pedestrian shows, the same driver told of
+    every actor would already brake for it; the camera-only one does not."""
+    core = core_factory("dos1", town="train", case=0, instance=True, action_repeat=4)
+    core.reset(0)
+    differs = False
+    for _ in range(75):
+        ids, seen = core.world.actors.ids, core.seen_actors()
+        a = core.expert_action(seen_only=True)
+        told = core.scenario.expert_action(core.world, core._s_ego, seen=np.ones_like(seen))
+        hidden = core.scenario.hidden_id
+        if hidden in ids and not seen[ids.index(hidden)] and told < a - 0.05:
+            differs = True
+        _, _, term, trunc, _ = core.step(a)
+        if term or trunc:
+            break
+    assert differs
+
+
+def test_seen_actors_needs_instance_images(core_factory):
+    core = core_factory("dos1", town="train", case=0)
+    core.reset(0)
+    with pytest.raises(ValueError, match="instance"):
+        core.seen_actors()

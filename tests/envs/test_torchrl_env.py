@@ -76,3 +76,28 @@ def test_pixel_teacher_labels_from_the_frames_and_speed_the_policy_sees():
         AegisEnv("dos1", expert=True, teacher="oracle")
     with pytest.raises(ValueError, match="DOS scenarios only"):
         AegisEnv("left_turn", expert=True, teacher="pixels")
+    with pytest.raises(ValueError, match="DOS scenarios only"):
+        AegisEnv("left_turn", expert=True, teacher="seen")
+
+
+def test_seen_teacher_labels_with_the_camera_only_driver_and_leaves_the_frames_alone():
+    """``teacher="seen"``: following its labels reaches the goal; replaying those actions
+    in an env with the privileged teacher gives the same frames (the instance images the
+    teacher reads change nothing the policy sees) and labels that differ somewhere."""
+    env = AegisEnv("dos2", case=1, expert=True, teacher="seen", action_repeat=4)
+    try:
+        check_env_specs(env)
+        env.set_seed(0)
+        r = env.rollout(200, lambda td: td.set("action", td["expert_action"].clone()))
+    finally:
+        env.close()
+    assert bool(r["next", "goal"][-1]) and not bool(r["next", "collision"].any())
+    actions = iter(r["action"])
+    env = AegisEnv("dos2", case=1, expert=True, action_repeat=4)  # libsumo: one at a time
+    try:
+        env.set_seed(0)
+        p = env.rollout(len(r), lambda td: td.set("action", next(actions).clone()))
+    finally:
+        env.close()
+    assert torch.equal(p["pixels"], r["pixels"])
+    assert ((p["expert_action"] - r["expert_action"]).abs() > 0.05).any()

@@ -151,3 +151,21 @@ def test_ppo_head_with_one_learned_std_for_all_states():
     assert head.shared_scale.state_independent_scale.grad is not None
     with pytest.raises(ValueError, match="state_scale"):
         PPOPolicyHead(10, max_scale=0.6, state_scale=False)
+
+
+def test_ppo_head_with_a_fixed_std_that_is_not_learned():
+    torch.manual_seed(0)
+    head = PPOPolicyHead(10, hidden=8, fixed_scale=0.4)
+    loc, scale, _ = head(torch.randn(5, 10))
+    assert loc.shape == scale.shape == (5, 1) and torch.all(scale == 0.4)
+    assert head.head[-1].out_features == 1  # the head outputs the mean only
+    assert not any("scale" in n for n, _ in head.named_parameters())
+    head.set_scale(0.1)
+    assert torch.all(head(torch.randn(3, 10))[1] == 0.1)
+    assert "scale_now" in head.state_dict()  # checkpointed with the policy
+    with pytest.raises(ValueError, match="min_scale"):
+        head.set_scale(0.0)
+    with pytest.raises(ValueError, match="fixed_scale"):
+        PPOPolicyHead(10, hidden=8).set_scale(0.2)
+    with pytest.raises(ValueError, match="fixed_scale"):
+        PPOPolicyHead(10, fixed_scale=0.4, max_scale=0.6)

@@ -73,6 +73,8 @@ def test_overrides_are_typed_and_validated():
         load_config("td3", scenario="roundabout")
     with pytest.raises(ValueError, match="unknown method"):
         load_config("td3", overrides=[("method", "magic")])
+    with pytest.raises(ValueError, match="scale_schedule"):
+        load_config("ppo", overrides=[("network.scale_schedule", "[0.5]")])
 
 
 def test_vanilla_forces_alpha_zero():

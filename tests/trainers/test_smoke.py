@@ -131,12 +131,16 @@ def test_ppo_entry_point(tmp_path):
             "--optim.minibatch=32",
             "--eval.every_frames=1000",
             "--loss.demo_bc=0.5",  # the env labels every state with the scripted driver's action
+            "--network.scale_schedule=[0.5, 0.1]",
             *FAST,
         ]
     )
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
     assert ck["frames"] == 128 and ck["updates"] == 4
+    # the collector's samples had the std the schedule set for each batch (0 and 64 frames)
+    scale = (run / "metrics" / "scalars" / "train" / "policy_scale.csv").read_text().split()
+    assert [float(row.split(",")[1]) for row in scale] == pytest.approx([0.5, 0.3])
     demo = (run / "metrics" / "scalars" / "losses" / "demo_mse.csv").read_text().split()
     assert len(demo) == 2 and all(float(row.split(",")[1]) > 0 for row in demo)
     # DOS: the kept actor drove all 20 evaluation cases of the unseen town

@@ -8,6 +8,7 @@ semantic camera images.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +28,8 @@ TTC_MAX = 5.0  # [s] (paper Eq. 4 clips to [0, 5])
 DISTANCE_MAX = 100.0  # [m] reported when nothing is in the ego's path
 POLICY_SIZE = (45, 80)  # (H, W) [px]
 ATTENTION_SIZE = (72, 128)  # (H, W) [px]
+#: observations an actor counts as seen after its last visible pixel (the policy's 3-frame stack)
+SEEN_MEMORY = 3
 
 
 def gap_reward(t_gap: float) -> float:
@@ -124,6 +127,8 @@ class DrivingCore:
             att_cams = [c.resized(attention_size[1], attention_size[0]) for c in self.cameras]
             self.att_raster = Rasteriser(scene, att_cams)
         self.instance = instance
+        #: instance ids each of the last SEEN_MEMORY observations showed (instance=True)
+        self._seen: deque[np.ndarray] = deque(maxlen=SEEN_MEMORY)
         #: switch the 72×128 attention frames off (zeros) once nobody needs them [bool]
         self.render_attention = True
         self.fixed_action = fixed_action
@@ -146,6 +151,7 @@ class DrivingCore:
         self._widest = max([MAX_ACTOR_WIDTH, *self.static.width.tolist()])
         self.sim.step()
         self.steps = 0
+        self._seen.clear()
         self._read_world()
         self._odo0 = self._travelled
         self.info = self._measure(collided=False)
@@ -277,6 +283,7 @@ class DrivingCore:
         obs: dict[str, np.ndarray] = {}
         if self.instance:
             obs["pixels"], obs["instance"] = self.raster.render(ego, actors, instance=True)
+            self._seen.append(np.unique(obs["instance"]))
         else:
             obs["pixels"] = self.raster.render(ego, actors)
         if self.att_raster is not None and self.render_attention:
@@ -292,8 +299,19 @@ class DrivingCore:
             obs["attention_pixels"] = np.zeros((n, cam.height, cam.width), np.uint8)
         return obs
 
-    def expert_action(self) -> float:
-        """The scenario's scripted driver on the current state."""
+    def seen_actors(self) -> np.ndarray:
+        """Mask over ``world.actors``: shown by a camera in one of the last
+        :data:`SEEN_MEMORY` observations (needs ``instance=True``)."""
+        if not self.instance:
+            raise ValueError("seen_actors needs a DrivingCore with instance=True")
+        ids = np.concatenate(list(self._seen)) if self._seen else np.zeros(0, np.int64)
+        return np.isin(self.world.actors.inst, ids)
+
+    def expert_action(self, *, seen_only: bool = False) -> float:
+        """The scenario's scripted driver on the current state; ``seen_only``: the DOS
+        driver that counts only the actors the cameras showed (:meth:`seen_actors`)."""
+        if seen_only:
+            return self.scenario.expert_action(self.world, self._s_ego, seen=self.seen_actors())
         return self.scenario.expert_action(self.world, self._s_ego)
 
     def bev(self) -> np.ndarray:

@@ -25,7 +25,7 @@ from aegis.envs.scenarios import make_scenario
 
 REWARD_TERMS = ("goal", "collision", "idle", "gap")
 #: who labels ``expert_action`` (AegisEnv ``teacher``)
-TEACHERS = ("scripted", "pixels")
+TEACHERS = ("scripted", "seen", "pixels")
 
 
 class AegisEnv(EnvBase):
@@ -41,7 +41,10 @@ class AegisEnv(EnvBase):
         attention: also emit ``attention_pixels`` at 72×128.
         expert: also emit ``expert_action``, the teacher's action in [−1, 1].
         teacher: who labels ``expert_action``: ``"scripted"`` (the scenario's scripted
-            driver, privileged simulator state: it sees through occluders) or ``"pixels"``
+            driver, privileged simulator state: it sees through occluders), ``"seen"``
+            (DOS only: the same driver counting only the actors the cameras showed in the
+            last 3 observations, and slowing near the conflict point; see
+            :meth:`~aegis.envs.scenarios.dos_common.DOSScenario.expert_action`) or ``"pixels"``
             (DOS only: :meth:`~aegis.envs.pixel_driver.PixelDriver.teach` on this step's
             camera frames and the true ego speed — what the policy itself observes).
         action_repeat: SUMO steps per action (see :class:`~aegis.envs.core.DrivingCore`).
@@ -64,8 +67,8 @@ class AegisEnv(EnvBase):
     ) -> None:
         if teacher not in TEACHERS:
             raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
-        if teacher == "pixels" and not scenario.startswith("dos"):
-            raise ValueError(f"the pixel teacher labels DOS scenarios only, got {scenario!r}")
+        if teacher in ("pixels", "seen") and not scenario.startswith("dos"):
+            raise ValueError(f"the {teacher} teacher labels DOS scenarios only, got {scenario!r}")
         super().__init__(device=device, batch_size=torch.Size([]))
         self.scenario_name = scenario
         self.scenario = make_scenario(scenario, town=town, case=case, config=config)
@@ -74,7 +77,9 @@ class AegisEnv(EnvBase):
             fixed_action=fixed_action,
             attention_size=ATTENTION_SIZE if attention else None,
             action_repeat=action_repeat,
+            instance=expert and teacher == "seen",
         )
+        self._seen_teacher = expert and teacher == "seen"
         self.attention = attention
         self.expert = expert
         self._pixel_teacher = (
@@ -138,7 +143,7 @@ class AegisEnv(EnvBase):
             out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(self.device)
         if self.expert:
             if self._pixel_teacher is None:
-                a = self.core.expert_action()
+                a = self.core.expert_action(seen_only=self._seen_teacher)
             else:
                 a = self._pixel_teacher.teach(obs["pixels"], info["ego_speed"])
             out["expert_action"] = torch.tensor([a], dtype=torch.float32, device=self.device)

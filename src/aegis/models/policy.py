@@ -225,6 +225,11 @@ class PPOPolicyHead(nn.Module):
             Stable-Baselines3 and TorchRL sota PPO layout. A per-state std lets PPO buy
             caution where it is needed with noise alone (random full brakes near a
             junction) instead of with the mean that is evaluated.
+        fixed_scale: ``None``: the std is learned (above); a number: the std is that value
+            for every state and is not learned; :meth:`set_scale` moves it (a schedule set
+            by the trainer between batches). PPO then improves the mean alone, so the spread
+            cannot stand in for a brake, and a falling schedule brings the sampled driver
+            that collects onto the deterministic one that is evaluated.
     """
 
     def __init__(
@@ -235,13 +240,20 @@ class PPOPolicyHead(nn.Module):
         min_scale: float = 1e-3,
         max_scale: float | None = None,
         state_scale: bool = True,
+        fixed_scale: float | None = None,
     ) -> None:
         super().__init__()
+        if fixed_scale is not None and (max_scale is not None or not state_scale):
+            raise ValueError(
+                "fixed_scale replaces a learned std: leave max_scale None and "
+                f"state_scale True, got {max_scale!r}, {state_scale!r}"
+            )
         if max_scale is not None and max_scale <= min_scale:
             raise ValueError(f"max_scale must be > min_scale ({min_scale}), got {max_scale!r}")
         if max_scale is not None and not state_scale:
             raise ValueError("max_scale bounds a per-state std: it needs state_scale=True")
-        self.head = mlp(features, hidden, 2 if state_scale else 1)
+        learned = state_scale and fixed_scale is None
+        self.head = mlp(features, hidden, 2 if learned else 1)
         self.ttc_head = mlp(features, hidden // 2, 1)
         self.min_scale, self.max_scale = min_scale, max_scale
         self.shared_scale = None
@@ -251,7 +263,24 @@ class PPOPolicyHead(nn.Module):
                 1, scale_mapping="exp", scale_lb=min_scale, init_value=init
             )
 
+        self.fixed = fixed_scale is not None
+        if self.fixed:
+            self.register_buffer("scale_now", torch.zeros(()))
+            self.set_scale(fixed_scale)
+
+    def set_scale(self, scale: float) -> None:
+        """The fixed std from now on [pre-tanh units]; only with ``fixed_scale``."""
+        if not self.fixed:
+            raise ValueError("set_scale needs a head built with fixed_scale")
+        if scale < self.min_scale:
+            raise ValueError(f"scale must be >= min_scale ({self.min_scale}), got {scale!r}")
+        self.scale_now.fill_(scale)
+
     def forward(self, features: torch.Tensor):
+        if self.fixed:
+            loc = self.head(features)
+            ttc = TTC_RANGE * torch.sigmoid(self.ttc_head(features))
+            return loc, self.scale_now.expand_as(loc), ttc
         if self.shared_scale is not None:
             loc, scale = self.shared_scale(self.head(features))
             return loc, scale, TTC_RANGE * torch.sigmoid(self.ttc_head(features))

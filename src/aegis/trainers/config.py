@@ -28,7 +28,8 @@ _COMMON: dict[str, Any] = {
         "frames": 3,
         "action_repeat": 1,  # SUMO steps (0.1 s) per policy decision
         "scenario_config": {},
-        # who labels expert_action: scripted (privileged) | pixels (DOS: the pixel driver)
+        # who labels expert_action: scripted (privileged) | seen (DOS: the scripted driver
+        # counting only what the cameras showed) | pixels (DOS: the pixel driver)
         "teacher": "scripted",
     },
     "network": {"channels": [6, 16], "d": 12, "hidden": 256},
@@ -128,13 +129,16 @@ PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train
 # PPO trunk: trunk_features > 0 = Linear → LayerNorm → tanh after the encoder (0 = the raw
 # encoder output); speed_input appends the ego speed to the features (PPOTrunk); max_scale
 # bounds the policy's pre-tanh std (None = unbounded; PPOPolicyHead); state_scale: false =
-# one learned std for all states (SB3 / TorchRL sota) instead of one per state
+# one learned std for all states (SB3 / TorchRL sota) instead of one per state;
+# scale_schedule [start, end] = a std that is not learned, linear in the collected frames from
+# start to end [pre-tanh units] (None = learned)
 PPO_DEFAULTS["network"] = {
     **PPO_DEFAULTS["network"],
     "trunk_features": 0,
     "speed_input": False,
     "max_scale": None,
     "state_scale": True,
+    "scale_schedule": None,
 }
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
@@ -235,5 +239,8 @@ def validate(cfg: dict[str, Any]) -> None:
         )
     if cfg["total_frames"] <= 0:
         raise ValueError(f"total_frames must be > 0, got {cfg['total_frames']!r}")
+    sched = cfg["network"].get("scale_schedule")
+    if sched is not None and (len(sched) != 2 or not all(v > 0 for v in sched)):
+        raise ValueError(f"network.scale_schedule must be [start, end] > 0, got {sched!r}")
     if cfg["method"] == "vanilla":
         cfg["loss"]["alpha"] = 0.0

@@ -204,6 +204,7 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
             hidden=hidden,
             max_scale=n.get("max_scale"),
             state_scale=n.get("state_scale", True),
+            fixed_scale=None if n.get("scale_schedule") is None else n["scale_schedule"][0],
         ),
         in_keys=["features"],
         out_keys=["loc", "scale", "ttc_pred"],

@@ -18,6 +18,7 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
 from tqdm import tqdm
 
+from aegis.models.policy import PPOPolicyHead
 from aegis.trainers.common import (
     Loggers,
     load_checkpoint,
@@ -82,6 +83,17 @@ def ppo_epochs(
     return n, out
 
 
+def scheduled_scale(cfg: dict[str, Any], frames: int) -> float | None:
+    """The policy's fixed std for a batch collected after ``frames`` frames
+    (``network.scale_schedule``, linear from start to end over ``total_frames``); ``None``
+    when the std is learned."""
+    sched = cfg["network"].get("scale_schedule")
+    if sched is None:
+        return None
+    start, end = sched
+    return start + (end - start) * min(1.0, frames / cfg["total_frames"])
+
+
 def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     """Run (or continue) one PPO run; returns a summary of the final evaluation."""
     # --- setup: env (+ human attention), shared-trunk actor / value, loss, GAE, Adam
@@ -102,6 +114,9 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         loss.load_state_dict(ck["loss"])
         opt.load_state_dict(ck["opt"])
         p.load_state_dict(ck)
+    head = next(m for m in actor.modules() if isinstance(m, PPOPolicyHead))
+    if scheduled_scale(cfg, p.frames) is not None:
+        head.set_scale(scheduled_scale(cfg, p.frames))
     fpb = cfg["collector"]["frames_per_batch"]
     remaining = p.remaining(cfg["total_frames"], fpb)
     if remaining == 0:
@@ -155,6 +170,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             )
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
+            if scheduled_scale(cfg, p.frames) is not None:  # the next batch's std
+                head.set_scale(scheduled_scale(cfg, p.frames))
         summary = final_summary(env, actor, loggers, cfg, p, att=att)
     finally:
         bar.close()

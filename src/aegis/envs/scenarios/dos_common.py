@@ -45,6 +45,12 @@ EVAL_CASES = tuple(range(5, N_CASES))
 #: ego — ran ahead of it and crossed in front: holding the throttle at 0 reached the goal
 #: in 15–80 % of the cases of every DOS scenario.)
 COMMITTED_FLOOR = 0.5
+#: the camera-consistent scripted driver (``seen`` given to ``expert_action``) cruises at no
+#: more than APPROACH_SPEED [m/s] within APPROACH_DISTANCE [m] of the conflict point (the
+#: crosswalk / junction beside the occluder), so that an actor leaving the shadow is seen in
+#: time to stop
+APPROACH_DISTANCE = 40.0
+APPROACH_SPEED = 5.0
 
 CaseSpec = int | Literal["train", "eval"]
 
@@ -173,14 +179,30 @@ class DOSScenario(Scenario):
         libsumo.trafficlight.setRedYellowGreenState("C", "".join(state))
 
     # ---------------------------------------------------------------- expert
-    def expert_action(self, world: WorldSnapshot, s_ego: float) -> float:
-        """Cautious driver with privileged state: full brake when any moving actor's
-        constant-velocity prediction meets the ego's within 2.5 s, 3 m/s when within 4 s,
-        else cruise at 7 m/s."""
+    def expert_action(
+        self, world: WorldSnapshot, s_ego: float, *, seen: np.ndarray | None = None
+    ) -> float:
+        """Cautious driver: full brake when a moving actor's constant-velocity prediction
+        meets the ego's within 2.5 s, 3 m/s when within 4 s, else cruise at 7 m/s.
+
+        Args:
+            seen: ``None``: privileged — every actor counts, also one behind an occluder;
+                a boolean mask over ``world.actors``: only the actors the cameras showed
+                (the env's ``teacher="seen"``), and within ``APPROACH_DISTANCE`` of the
+                conflict point the cruise is at most ``APPROACH_SPEED``: the driver slows
+                where an actor may come out of the shadow instead of seeing it coming.
+        """
         ego, a = world.ego, world.actors
         v = ego.speed
         cruise = 7.0
-        if len(a):
+        moving = a.speed > 0.2
+        if seen is not None:
+            if seen.shape != (len(a),):
+                raise ValueError(f"seen must be a mask over {len(a)} actors, got {seen.shape}")
+            moving = moving & seen
+            if 0.0 < self.hidden.ego_s_conflict - s_ego < APPROACH_DISTANCE:
+                cruise = APPROACH_SPEED
+        if moving.any():
             ts = np.arange(0.0, 4.01, 0.25)
             ego_s = s_ego + v * ts  # (T,)
             vel = a.speed[:, None] * np.stack([np.cos(a.yaw), np.sin(a.yaw)], axis=1)
@@ -189,7 +211,7 @@ class DOSScenario(Scenario):
             fs, fd = fs.reshape(len(ts), -1), fd.reshape(len(ts), -1)
             lat = np.abs(fd) < 0.5 * (a.width + ego.width)[None] + 0.4
             lon = np.abs(fs - ego_s[:, None]) < 0.5 * (a.length + ego.length)[None] + 1.0
-            hit = lat & lon & (a.speed > 0.2)[None]
+            hit = lat & lon & moving[None]
             if hit.any():
                 t_hit = float(ts[np.argmax(hit.any(axis=1))])
                 if t_hit < 2.5:
