@@ -463,6 +463,31 @@ def test_ppo_demo_term_by_hand_and_gradients():
     assert all(p.grad is None or p.grad.abs().sum() == 0 for p in val)
 
 
+def test_ppo_demo_term_on_aggregated_states():
+    """A nested ``demo`` tensordict (DAgger's aggregated states): the term is computed on its
+    states and labels, not on the minibatch's own."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.manual_seed(0)
+    actor, _, loss = _ppo_demo_loss(2.0)
+    td = _ppo_batch(actor, loss)
+    demo = _batch(6).select("pixels")
+    demo.set("expert_action", torch.rand(6, 1) * 2 - 1)
+    td.set("demo", demo)
+    out = loss(td)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mu = actor(demo.select("pixels").clone())["action"]
+        own = actor(td.select("pixels").clone())["action"]
+    want = (mu - demo["expert_action"]).pow(2).sum(-1).mean()
+    assert torch.allclose(out["demo_mse"], want, atol=1e-6)
+    assert not torch.allclose(want, (own - td["expert_action"]).pow(2).sum(-1).mean())
+    # the PPO terms are those of the minibatch alone
+    plain = loss(td.exclude("demo"))
+    torch.testing.assert_close(out["loss_objective"], plain["loss_objective"])
+    out["loss_demo"].backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in loss.parameters())
+
+
 def test_ppo_demo_term_off_and_missing_labels():
     torch.manual_seed(0)
     actor, _, loss = _ppo_demo_loss(0.0)

@@ -132,6 +132,7 @@ def test_ppo_entry_point(tmp_path):
             "--eval.every_frames=1000",
             "--loss.demo_bc=0.5",  # the env labels every state with the scripted driver's action
             "--network.scale_schedule=[0.5, 0.1]",
+            "--loss.demo_replay=100",  # the demonstration term on the aggregated states
             *FAST,
         ]
     )
@@ -141,6 +142,7 @@ def test_ppo_entry_point(tmp_path):
     # the collector's samples had the std the schedule set for each batch (0 and 64 frames)
     scale = (run / "metrics" / "scalars" / "train" / "policy_scale.csv").read_text().split()
     assert [float(row.split(",")[1]) for row in scale] == pytest.approx([0.5, 0.3])
+    assert ck["replay_dir"] == "replay-128"  # the aggregated demonstrations, checkpointed
     demo = (run / "metrics" / "scalars" / "losses" / "demo_mse.csv").read_text().split()
     assert len(demo) == 2 and all(float(row.split(",")[1]) > 0 for row in demo)
     # DOS: the kept actor drove all 20 evaluation cases of the unseen town

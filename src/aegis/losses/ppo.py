@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss
@@ -47,6 +49,11 @@ class GuidedPPOLoss(ClipPPOLoss):
               ±(1 − 1e-3)) under the policy's distribution.
 
             ``demo_mse`` is the deterministic action's squared distance whatever the form.
+
+            With a nested ``"demo"`` tensordict in the minibatch (``pixels``, ``ego_speed``,
+            ``expert_action`` of as many states, drawn from all the states collected so
+            far: DAgger's aggregated data set), the term is computed on those states (one
+            more actor pass) instead of on the minibatch's own.
         demo_updates: ``None``: the demonstration term keeps its weight; a number: its weight
             falls linearly from ``demo_bc`` to 0 over that many updates (:meth:`step`), so the
             scripted driver starts the policy and PPO alone finishes it. The scripted driver
@@ -125,11 +132,22 @@ class GuidedPPOLoss(ClipPPOLoss):
         }
         td, dist = self._actor_pass
         self._actor_pass = None
+        demo_td = tensordict.get("demo", None) if d_on else None
+        if demo_td is not None:
+            params = self.actor_network_params
+            with (
+                params.to_module(self.actor_network, preserve_module_state=False)
+                if self.functional
+                else contextlib.nullcontext()
+            ):
+                demo_dist = self.actor_network.get_dist(demo_td.copy())
         if g_on:
             terms.update(self.guidance(td).to_dict())
         if t_on:
             terms.update(self.ttc(td).to_dict())
         if d_on:
+            if demo_td is not None:
+                td, dist = demo_td, demo_dist
             expert = td.get("expert_action")
             mse = (dist.deterministic_sample - expert).pow(2).sum(-1).mean()
             if self.demo_form == "nll":

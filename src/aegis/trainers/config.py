@@ -123,6 +123,9 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "demo_form": "mean",
         # updates over which the demonstration weight falls linearly to 0 (None = constant)
         "demo_updates": None,
+        # 0: the demonstration term on each PPO minibatch's own states; N: on states drawn
+        # from the last N collected (DAgger's aggregated data set; checkpointed)
+        "demo_replay": 0,
     },
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}

@@ -57,12 +57,23 @@ _TERMS = (
 )
 
 
+DEMO_KEYS = ("pixels", "ego_speed", "expert_action")
+
+
+def make_demo_buffer(size: int, minibatch: int) -> ReplayBuffer:
+    """DAgger's aggregated data set: the last ``size`` collected states with the teacher's
+    labels (``DEMO_KEYS``), sampled uniformly, ``minibatch`` at a time."""
+    return ReplayBuffer(storage=LazyTensorStorage(size), batch_size=minibatch)
+
+
 def ppo_epochs(
-    loss, opt, batch, *, epochs: int, minibatch: int, max_grad_norm: float
+    loss, opt, batch, *, epochs: int, minibatch: int, max_grad_norm: float, demos=None
 ) -> tuple[int, dict]:
     """``epochs`` passes over ``batch`` (advantages already in it) in shuffled minibatches
     of ``minibatch`` (TorchRL's ``SamplerWithoutReplacement``): one clipped step of the sum
-    of the loss terms each; returns the number of updates and the last loss output."""
+    of the loss terms each; returns the number of updates and the last loss output.
+    ``demos``: a :func:`make_demo_buffer` the demonstration term draws its states from
+    (nested under ``"demo"`` in each minibatch)."""
     rb = ReplayBuffer(
         storage=LazyTensorStorage(batch.numel()),
         sampler=SamplerWithoutReplacement(),
@@ -72,6 +83,8 @@ def ppo_epochs(
     n, out = 0, None
     for _ in range(epochs):
         for mb in rb:
+            if demos is not None:
+                mb.set("demo", demos.sample(mb.numel()))
             out = loss(mb)
             total = sum(out[k] for k in _TERMS)
             opt.zero_grad(set_to_none=True)
@@ -117,6 +130,11 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     head = next(m for m in actor.modules() if isinstance(m, PPOPolicyHead))
     if scheduled_scale(cfg, p.frames) is not None:
         head.set_scale(scheduled_scale(cfg, p.frames))
+    demos = None
+    if cfg["loss"]["demo_replay"] > 0:
+        demos = make_demo_buffer(cfg["loss"]["demo_replay"], o["minibatch"])
+        if resume and "replay_dir" in ck:
+            demos.loads(run / ck["replay_dir"])
     fpb = cfg["collector"]["frames_per_batch"]
     remaining = p.remaining(cfg["total_frames"], fpb)
     if remaining == 0:
@@ -141,6 +159,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             t0 = time.perf_counter()
             with torch.no_grad():
                 gae(batch)
+            if demos is not None:
+                demos.extend(batch.reshape(-1).select(*DEMO_KEYS))
             k, out = ppo_epochs(
                 loss,
                 opt,
@@ -148,6 +168,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 epochs=o["epochs"],
                 minibatch=o["minibatch"],
                 max_grad_norm=o["max_grad_norm"],
+                demos=demos,
             )
             p.updates += k
             p.timers["update"] += time.perf_counter() - t0
@@ -166,7 +187,9 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 metrics.update(p.evaluate(env, actor, cfg, att, collector))
             loggers.log(metrics, step=p.frames)
             save_checkpoint(
-                run, {"loss": loss.state_dict(), "opt": opt.state_dict(), **p.state_dict()}
+                run,
+                {"loss": loss.state_dict(), "opt": opt.state_dict(), **p.state_dict()},
+                replay=demos,
             )
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
