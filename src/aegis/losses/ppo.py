@@ -132,22 +132,20 @@ class GuidedPPOLoss(ClipPPOLoss):
         }
         td, dist = self._actor_pass
         self._actor_pass = None
-        demo_td = tensordict.get("demo", None) if d_on else None
-        if demo_td is not None:
-            params = self.actor_network_params
-            with (
-                params.to_module(self.actor_network, preserve_module_state=False)
-                if self.functional
-                else contextlib.nullcontext()
-            ):
-                demo_dist = self.actor_network.get_dist(demo_td.copy())
         if g_on:
             terms.update(self.guidance(td).to_dict())
         if t_on:
             terms.update(self.ttc(td).to_dict())
         if d_on:
-            if demo_td is not None:
-                td, dist = demo_td, demo_dist
+            if "demo" in tensordict.keys():  # aggregated states: one more actor pass
+                td = tensordict.get("demo").copy()
+                params = self.actor_network_params
+                with (
+                    params.to_module(self.actor_network, preserve_module_state=False)
+                    if self.functional
+                    else contextlib.nullcontext()
+                ):
+                    dist = self.actor_network.get_dist(td)
             expert = td.get("expert_action")
             mse = (dist.deterministic_sample - expert).pow(2).sum(-1).mean()
             if self.demo_form == "nll":
