@@ -96,15 +96,14 @@ def ppo_epochs(
     return n, out
 
 
-def scheduled_scale(cfg: dict[str, Any], frames: int) -> float | None:
-    """The policy's fixed std for a batch collected after ``frames`` frames
-    (``network.scale_schedule``, linear from start to end over ``total_frames``); ``None``
+def apply_scale_schedule(head: PPOPolicyHead, cfg: dict[str, Any], frames: int) -> None:
+    """Set the policy's fixed std for a batch collected after ``frames`` frames
+    (``network.scale_schedule``, linear from start to end over ``total_frames``); nothing
     when the std is learned."""
     sched = cfg["network"].get("scale_schedule")
-    if sched is None:
-        return None
-    start, end = sched
-    return start + (end - start) * min(1.0, frames / cfg["total_frames"])
+    if sched is not None:
+        start, end = sched
+        head.set_scale(start + (end - start) * min(1.0, frames / cfg["total_frames"]))
 
 
 def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
@@ -128,8 +127,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         opt.load_state_dict(ck["opt"])
         p.load_state_dict(ck)
     head = next(m for m in actor.modules() if isinstance(m, PPOPolicyHead))
-    if scheduled_scale(cfg, p.frames) is not None:
-        head.set_scale(scheduled_scale(cfg, p.frames))
+    apply_scale_schedule(head, cfg, p.frames)
     demos = None
     if cfg["loss"]["demo_replay"] > 0:
         demos = make_demo_buffer(cfg["loss"]["demo_replay"], o["minibatch"])
@@ -193,8 +191,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             )
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
-            if scheduled_scale(cfg, p.frames) is not None:  # the next batch's std
-                head.set_scale(scheduled_scale(cfg, p.frames))
+            apply_scale_schedule(head, cfg, p.frames)  # the next batch's std
         summary = final_summary(env, actor, loggers, cfg, p, att=att)
     finally:
         bar.close()
