@@ -104,6 +104,24 @@ def test_sampled_stacks_equal_the_online_stacks(n_steps, keep):
     assert any(int(data[i]["step_count"]) == 0 for i in seen)
 
 
+def test_states_without_next_store_one_frame_and_rebuild_the_stack():
+    """PPO's aggregated demonstrations: states, not transitions."""
+    data = _collected(1)
+    rb = FrameStackReplay(
+        size=1000, batch_size=64, frames=3, cameras=2, keep=("extra",), with_next=False
+    )
+    for i in range(0, len(data), 20):
+        rb.extend(data[i : i + 20])
+    entry = rb.rb.storage[0]
+    assert entry["frame"].shape == (2, 2, 3) and "next" not in entry.keys()
+    for _ in range(10):
+        s = rb.sample()
+        want = data[s["index"]]
+        torch.testing.assert_close(s["pixels"], want["pixels"])
+        torch.testing.assert_close(s["extra"], want["extra"])
+        assert "next" not in s.keys() and "frame" not in s.keys()
+
+
 def test_wrapped_ring_falls_back_to_own_frame_and_keeps_shapes():
     data = _collected(1)
     rb = FrameStackReplay(size=50, batch_size=32, frames=3, cameras=2)

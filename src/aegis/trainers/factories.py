@@ -286,6 +286,23 @@ def make_replay(cfg: dict[str, Any]) -> FrameStackReplay:
     )
 
 
+DEMO_KEYS = ("ego_speed", "expert_action")  # besides the frame stack
+
+
+def make_demo_buffer(cfg: dict[str, Any]) -> FrameStackReplay:
+    """DAgger's aggregated data set: the last ``loss.demo_replay`` collected states with the
+    teacher's labels (``DEMO_KEYS``), each camera frame stored once (the stack is rebuilt at
+    sample time), sampled uniformly, a minibatch at a time."""
+    return FrameStackReplay(
+        size=cfg["loss"]["demo_replay"],
+        batch_size=cfg["optim"]["minibatch"],
+        frames=cfg["env"]["frames"],
+        cameras=n_cameras(cfg["env"]["scenario"]),
+        keep=DEMO_KEYS,
+        with_next=False,
+    )
+
+
 def set_torch_threads(n: int) -> None:
     if n > 0:
         torch.set_num_threads(n)

@@ -28,6 +28,7 @@ from aegis.trainers.common import (
     seed_everything,
 )
 from aegis.trainers.factories import (
+    make_demo_buffer,
     make_env,
     make_gae,
     make_ppo_loss,
@@ -55,15 +56,6 @@ _TERMS = (
     "loss_ttc",
     "loss_demo",
 )
-
-
-DEMO_KEYS = ("pixels", "ego_speed", "expert_action")
-
-
-def make_demo_buffer(size: int, minibatch: int) -> ReplayBuffer:
-    """DAgger's aggregated data set: the last ``size`` collected states with the teacher's
-    labels (``DEMO_KEYS``), sampled uniformly, ``minibatch`` at a time."""
-    return ReplayBuffer(storage=LazyTensorStorage(size), batch_size=minibatch)
 
 
 def ppo_epochs(
@@ -130,7 +122,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     apply_scale_schedule(head, cfg, p.frames)
     demos = None
     if cfg["loss"]["demo_replay"] > 0:
-        demos = make_demo_buffer(cfg["loss"]["demo_replay"], o["minibatch"])
+        demos = make_demo_buffer(cfg)
         if resume and "replay_dir" in ck:
             demos.loads(run / ck["replay_dir"])
     fpb = cfg["collector"]["frames_per_batch"]
@@ -158,7 +150,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             with torch.no_grad():
                 gae(batch)
             if demos is not None:
-                demos.extend(batch.reshape(-1).select(*DEMO_KEYS))
+                demos.extend(batch.reshape(-1))
             k, out = ppo_epochs(
                 loss,
                 opt,

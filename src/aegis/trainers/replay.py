@@ -41,6 +41,8 @@ class FrameStackReplay:
         pixels_key: the stacked observation, ``(..., frames · cameras, H, W)``.
         keep: the other keys to store (nested keys as tuples; missing ones are skipped);
             None = all.
+        with_next: also store and rebuild ``("next", pixels_key)``; False for states
+            without transitions (PPO's aggregated demonstrations: one frame per entry).
     """
 
     def __init__(
@@ -52,12 +54,14 @@ class FrameStackReplay:
         cameras: int = 1,
         pixels_key: str = "pixels",
         keep: tuple | None = None,
+        with_next: bool = True,
     ) -> None:
         if frames < 1 or cameras < 1:
             raise ValueError(f"frames and cameras must be >= 1, got {frames!r}, {cameras!r}")
         self.rb = TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)
         self.frames, self.cameras, self.key = int(frames), int(cameras), pixels_key
         self.keep = None if keep is None else (*keep, "step_count", "steps_to_next_obs")
+        self.with_next = bool(with_next)
 
     def __len__(self) -> int:
         return len(self.rb)
@@ -78,18 +82,24 @@ class FrameStackReplay:
         else:
             data = batch.select(*self.keep, strict=False)
         data.set("frame", batch.get(self.key)[..., -c:, :, :])
-        data.set(("next", "frame"), batch.get(("next", self.key))[..., -c:, :, :])
+        if self.with_next:
+            data.set(("next", "frame"), batch.get(("next", self.key))[..., -c:, :, :])
         self.rb.extend(data)
 
     def sample(self, batch_size: int | None = None) -> TensorDictBase:
-        """A uniform sample with both stacks rebuilt under ``pixels_key``."""
+        """A uniform sample with both stacks (one without ``with_next``) rebuilt under
+        ``pixels_key``."""
         s = self.rb.sample(batch_size) if batch_size else self.rb.sample()
         idx = s.get("index").reshape(-1)
         step = s.get("step_count").reshape(-1)
-        ahead = s.get("steps_to_next_obs", None)
-        k = torch.ones_like(step) if ahead is None else ahead.reshape(-1).to(step.dtype)
         n = self.frames
         past = torch.arange(-n + 1, 1, device=idx.device)  # -N+1 … 0
+        if not self.with_next:
+            got = self._frames(idx, step, past.expand(len(idx), n), s.get("frame"))
+            s.set(self.key, got.flatten(1, 2))
+            return s.exclude("frame")
+        ahead = s.get("steps_to_next_obs", None)
+        k = torch.ones_like(step) if ahead is None else ahead.reshape(-1).to(step.dtype)
         # one gather for both stacks: the N frames up to this entry, then the N − 1 before
         # the one k decisions ahead (that one is this entry's ("next", "frame"))
         off = torch.cat([past.expand(len(idx), n), k[:, None] + past[None, :-1]], 1)
