@@ -75,6 +75,9 @@ def test_overrides_are_typed_and_validated():
         load_config("td3", overrides=[("method", "magic")])
     with pytest.raises(ValueError, match="scale_schedule"):
         load_config("ppo", overrides=[("network.scale_schedule", "[0.5]")])
+    with pytest.raises(ValueError, match="target_kl"):
+        load_config("ppo", overrides=[("optim.target_kl", "0")])
+    assert load_config("ppo", overrides=[("optim.target_kl", "0.02")])["optim"]["target_kl"] == 0.02
 
 
 def test_vanilla_forces_alpha_zero():

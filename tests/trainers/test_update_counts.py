@@ -1,4 +1,4 @@
-"""The TD3 update loop: the guidance window counts actor updates, not critic updates."""
+"""The update loops: TD3's guidance window counts actor updates; PPO's target_kl early stop."""
 
 from __future__ import annotations
 
@@ -97,3 +97,42 @@ def test_value_metrics_read_how_well_the_value_tracks_its_targets():
     assert ev(-t) == pytest.approx(-3.0)  # anti-correlated: worse than a constant
     m = value_metrics(TensorDict({"state_value": torch.zeros_like(t), "value_target": t}, [4]))
     assert m["train/value_target_mean"] == pytest.approx(0.5)
+
+
+class _DriftingLoss(torch.nn.Module):
+    """A PPO loss stand-in whose approximate KL grows by 0.01 with every call."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.zeros(1))
+        self.calls = 0
+
+    def forward(self, mb):
+        from tensordict import TensorDict
+
+        from aegis.trainers.ppo import _TERMS
+
+        self.calls += 1
+        out = {k: (self.w**2).sum() for k in _TERMS}
+        return TensorDict({**out, "kl_approx": torch.tensor(0.01 * self.calls)})
+
+    def step(self) -> None:
+        pass
+
+
+def test_ppo_target_kl_stops_the_batch_at_the_first_minibatch_past_it():
+    from tensordict import TensorDict
+
+    from aegis.trainers.ppo import ppo_epochs
+
+    batch = TensorDict({"x": torch.zeros(32, 1)}, [32])
+
+    def updates(target_kl):
+        loss = _DriftingLoss()
+        opt = torch.optim.SGD(loss.parameters(), lr=0.1)
+        kw = dict(epochs=3, minibatch=8, max_grad_norm=1.0, target_kl=target_kl)
+        return ppo_epochs(loss, opt, batch, **kw)[0], loss.calls
+
+    assert updates(None) == (12, 12)  # 3 epochs × 4 minibatches
+    # KL 0.01, 0.02, 0.03 step; 0.04 > 1.5 × 0.02 stops before its step
+    assert updates(0.02) == (3, 4)

@@ -105,7 +105,9 @@ TD3_DEFAULTS["env"] = {**TD3_DEFAULTS["env"], "action_repeat": 4}
 PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     "algo": "ppo",
     "collector": {"frames_per_batch": 2048, "init_random_frames": 0},
-    "optim": {"lr": 3e-4, "epochs": 10, "minibatch": 64, "max_grad_norm": 0.5},
+    # target_kl: stop a batch's updates once a minibatch's approximate KL from the collecting
+    # policy exceeds 1.5 × target_kl (Stable-Baselines3); None = every epoch
+    "optim": {"lr": 3e-4, "epochs": 10, "minibatch": 64, "max_grad_norm": 0.5, "target_kl": None},
     "loss": {
         "alpha": 0.05,
         "beta": 0.0,
@@ -245,5 +247,8 @@ def validate(cfg: dict[str, Any]) -> None:
     sched = cfg["network"].get("scale_schedule")
     if sched is not None and (len(sched) != 2 or not all(v > 0 for v in sched)):
         raise ValueError(f"network.scale_schedule must be [start, end] > 0, got {sched!r}")
+    kl = cfg["optim"].get("target_kl")
+    if kl is not None and not kl > 0:
+        raise ValueError(f"optim.target_kl must be > 0 or None, got {kl!r}")
     if cfg["method"] == "vanilla":
         cfg["loss"]["alpha"] = 0.0

@@ -59,13 +59,24 @@ _TERMS = (
 
 
 def ppo_epochs(
-    loss, opt, batch, *, epochs: int, minibatch: int, max_grad_norm: float, demos=None
+    loss,
+    opt,
+    batch,
+    *,
+    epochs: int,
+    minibatch: int,
+    max_grad_norm: float,
+    demos=None,
+    target_kl: float | None = None,
 ) -> tuple[int, dict]:
     """``epochs`` passes over ``batch`` (advantages already in it) in shuffled minibatches
     of ``minibatch`` (TorchRL's ``SamplerWithoutReplacement``): one clipped step of the sum
     of the loss terms each; returns the number of updates and the last loss output.
     ``demos``: a :func:`make_demo_buffer` the demonstration term draws its states from
-    (nested under ``"demo"`` in each minibatch)."""
+    (nested under ``"demo"`` in each minibatch). ``target_kl``: the batch's updates stop at
+    the first minibatch whose approximate KL from the collecting policy exceeds 1.5 ×
+    ``target_kl`` (Stable-Baselines3's early stop; that minibatch takes no step); None = all
+    epochs."""
     rb = ReplayBuffer(
         storage=LazyTensorStorage(batch.numel()),
         sampler=SamplerWithoutReplacement(),
@@ -78,6 +89,8 @@ def ppo_epochs(
             if demos is not None:
                 mb.set("demo", demos.sample(mb.numel()))
             out = loss(mb)
+            if target_kl is not None and float(out["kl_approx"]) > 1.5 * target_kl:
+                return n, out
             total = sum(out[k] for k in _TERMS)
             opt.zero_grad(set_to_none=True)
             total.backward()
@@ -159,12 +172,17 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 minibatch=o["minibatch"],
                 max_grad_norm=o["max_grad_norm"],
                 demos=demos,
+                target_kl=o.get("target_kl"),
             )
             p.updates += k
             p.timers["update"] += time.perf_counter() - t0
             metrics = {f"losses/{k}": float(out[k].detach()) for k in _TERMS}
             metrics["losses/demo_mse"] = float(out["demo_mse"])
             metrics["losses/demo_weight"] = loss.demo_weight
+            # how far the last minibatch moved the policy from the collecting one, and how
+            # many updates the batch took (fewer than epochs × minibatches: target_kl stopped)
+            metrics["losses/kl_approx"] = float(out["kl_approx"])
+            metrics["train/updates_per_batch"] = k
             # the policy's spread (pre-tanh std): wide, the sampled driver that collects and
             # the deterministic one that is evaluated are different drivers
             metrics["train/policy_scale"] = float(batch["scale"].mean())
