@@ -75,6 +75,14 @@ def test_overrides_are_typed_and_validated():
         load_config("td3", overrides=[("method", "magic")])
     with pytest.raises(ValueError, match="scale_schedule"):
         load_config("ppo", overrides=[("network.scale_schedule", "[0.5]")])
+    warm = [("collector.init_random_frames", "2048")]
+    with pytest.raises(ValueError, match="demo_replay > 0"):
+        load_config("ppo", overrides=warm)
+    with pytest.raises(ValueError, match="multiple of frames_per_batch"):
+        load_config("ppo", overrides=[("collector.init_random_frames", "100")])
+    with pytest.raises(ValueError, match="scripted driver's"):
+        load_config("ppo", overrides=[*warm, ("collector.warmup", "random")])
+    load_config("ppo", overrides=[*warm, ("loss.demo_replay", "4096")])
     with pytest.raises(ValueError, match="target_kl"):
         load_config("ppo", overrides=[("optim.target_kl", "0")])
     assert load_config("ppo", overrides=[("optim.target_kl", "0.02")])["optim"]["target_kl"] == 0.02

@@ -133,18 +133,25 @@ def test_ppo_entry_point(tmp_path):
             "--loss.demo_bc=0.5",  # the env labels every state with the scripted driver's action
             "--network.scale_schedule=[0.5, 0.1]",
             "--loss.demo_replay=100",  # the demonstration term on the aggregated states
+            # the first batch driven by the scripted driver and cloned, not a PPO batch
+            "--collector.init_random_frames=64",
+            "--bc.updates=3",
             *FAST,
         ]
     )
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
-    assert ck["frames"] == 128 and ck["updates"] == 4
+    assert ck["frames"] == 128 and ck["updates"] == 2  # PPO's: the second batch only
     # the collector's samples had the std the schedule set for each batch (0 and 64 frames)
     scale = (run / "metrics" / "scalars" / "train" / "policy_scale.csv").read_text().split()
     assert [float(row.split(",")[1]) for row in scale] == pytest.approx([0.5, 0.3])
     assert ck["replay_dir"] == "replay-128"  # the aggregated demonstrations, checkpointed
-    demo = (run / "metrics" / "scalars" / "losses" / "demo_mse.csv").read_text().split()
-    assert len(demo) == 2 and all(float(row.split(",")[1]) > 0 for row in demo)
+    scalars = run / "metrics" / "scalars"
+    demo = (scalars / "losses" / "demo_mse.csv").read_text().split()
+    assert len(demo) == 1 and float(demo[0].split(",")[1]) > 0
+    assert len((scalars / "losses" / "bc_mse.csv").read_text().split()) == 1
+    driven = (scalars / "train" / "expert_driven.csv").read_text().split()
+    assert [float(row.split(",")[1]) for row in driven] == [1.0, 0.0]
     # DOS: the kept actor drove all 20 evaluation cases of the unseen town
     test = yaml.safe_load((run / "summary.yaml").read_text())["test"]
     assert test["kept_at_frames"] == 128

@@ -111,6 +111,28 @@ class GuidedPPOLoss(ClipPPOLoss):
             self.guidance.step()
         self.demo_updates_done += 1
 
+    def imitation(self, states: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """The demonstration term's ``demo_form`` measure (unweighted) and the deterministic
+        action's squared distance, on ``states`` holding the actor's inputs and
+        ``expert_action`` (one actor pass with the loss's parameters)."""
+        td = states.copy()
+        with (
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
+            if self.functional
+            else contextlib.nullcontext()
+        ):
+            dist = self.actor_network.get_dist(td)
+        return self._imitation(td, dist)
+
+    def _imitation(self, td: TensorDictBase, dist) -> tuple[torch.Tensor, torch.Tensor]:
+        expert = td.get("expert_action")
+        mse = (dist.deterministic_sample - expert).pow(2).sum(-1).mean()
+        if self.demo_form == "nll":
+            return -dist.log_prob(expert.clamp(-1 + 1e-3, 1 - 1e-3)).mean(), mse
+        if self.demo_form == "sample":
+            return (dist.rsample() - expert).pow(2).sum(-1).mean(), mse
+        return mse, mse
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         weight = self.demo_weight
         d_on = weight > 0
@@ -138,22 +160,9 @@ class GuidedPPOLoss(ClipPPOLoss):
             terms.update(self.ttc(td).to_dict())
         if d_on:
             if "demo" in tensordict.keys():  # aggregated states: one more actor pass
-                td = tensordict.get("demo").copy()
-                params = self.actor_network_params
-                with (
-                    params.to_module(self.actor_network, preserve_module_state=False)
-                    if self.functional
-                    else contextlib.nullcontext()
-                ):
-                    dist = self.actor_network.get_dist(td)
-            expert = td.get("expert_action")
-            mse = (dist.deterministic_sample - expert).pow(2).sum(-1).mean()
-            if self.demo_form == "nll":
-                demo = -dist.log_prob(expert.clamp(-1 + 1e-3, 1 - 1e-3)).mean()
-            elif self.demo_form == "sample":
-                demo = (dist.rsample() - expert).pow(2).sum(-1).mean()
+                demo, mse = self.imitation(tensordict.get("demo"))
             else:
-                demo = mse
+                demo, mse = self._imitation(td, dist)
             terms.update(loss_demo=weight * demo, demo_mse=mse.detach())
         for k, v in terms.items():
             out.set(k, v)

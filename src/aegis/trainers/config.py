@@ -104,7 +104,17 @@ TD3_DEFAULTS["env"] = {**TD3_DEFAULTS["env"], "action_repeat": 4}
 
 PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     "algo": "ppo",
-    "collector": {"frames_per_batch": 2048, "init_random_frames": 0},
+    # warm-up (warmup: expert, init_random_frames > 0, a multiple of frames_per_batch): the
+    # first init_random_frames are driven by the scripted driver + N(0, warmup_noise²); PPO
+    # does not learn from them: they go to the aggregated demonstrations (loss.demo_replay)
+    # and the policy is cloned on them (bc: updates per warm-up batch, Adam lr, batch size)
+    "collector": {
+        "frames_per_batch": 2048,
+        "init_random_frames": 0,
+        "warmup": "expert",
+        "warmup_noise": 0.5,
+    },
+    "bc": {"updates": 500, "lr": 1e-3, "batch_size": 64},
     # target_kl: stop a batch's updates once a minibatch's approximate KL from the collecting
     # policy exceeds 1.5 × target_kl (Stable-Baselines3); None = every epoch
     "optim": {"lr": 3e-4, "epochs": 10, "minibatch": 64, "max_grad_norm": 0.5, "target_kl": None},
@@ -247,6 +257,20 @@ def validate(cfg: dict[str, Any]) -> None:
     sched = cfg["network"].get("scale_schedule")
     if sched is not None and (len(sched) != 2 or not all(v > 0 for v in sched)):
         raise ValueError(f"network.scale_schedule must be [start, end] > 0, got {sched!r}")
+    if cfg["algo"] == "ppo" and cfg["collector"]["init_random_frames"] > 0:
+        c, fpb = cfg["collector"], cfg["collector"]["frames_per_batch"]
+        if c["warmup"] != "expert":
+            raise ValueError(f"PPO's warm-up is the scripted driver's, got {c['warmup']!r}")
+        if c["init_random_frames"] % fpb:
+            raise ValueError(
+                f"PPO's collector.init_random_frames must be a multiple of frames_per_batch "
+                f"({fpb}), got {c['init_random_frames']!r}"
+            )
+        if cfg["loss"]["demo_replay"] <= 0:
+            raise ValueError(
+                "PPO's scripted warm-up fills the aggregated demonstrations: it needs "
+                f"loss.demo_replay > 0, got {cfg['loss']['demo_replay']!r}"
+            )
     kl = cfg["optim"].get("target_kl")
     if kl is not None and not kl > 0:
         raise ValueError(f"optim.target_kl must be > 0 or None, got {kl!r}")

@@ -81,7 +81,7 @@ def expert_labels(cfg: dict[str, Any]) -> bool:
     """Whether the env emits ``expert_action`` (the TD3 scripted warm-up, or PPO's
     demonstration term)."""
     if cfg["algo"] == "ppo":
-        return demo_weight(cfg) > 0
+        return demo_weight(cfg) > 0 or expert_warmup(cfg)
     return expert_warmup(cfg)
 
 
@@ -136,6 +136,18 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
         c = cfg["collector"]
         explore.append(ExpertWarmup(frames=c["init_random_frames"], sigma=c["warmup_noise"]))
     return actor, critic, explore
+
+
+def make_ppo_warmup(cfg: dict[str, Any]) -> ExpertWarmup | None:
+    """PPO's scripted warm-up after the actor in the collector's policy (``None`` = off):
+    the first ``init_random_frames`` are the scripted driver's actions + noise, flagged
+    ``expert_driven``."""
+    if not expert_warmup(cfg):
+        return None
+    c = cfg["collector"]
+    return ExpertWarmup(
+        frames=c["init_random_frames"], sigma=c["warmup_noise"], demo_key="expert_driven"
+    )
 
 
 def make_aux_losses(

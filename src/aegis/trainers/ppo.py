@@ -13,6 +13,7 @@ import time
 from typing import Any
 
 import torch
+from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
@@ -33,6 +34,7 @@ from aegis.trainers.factories import (
     make_gae,
     make_ppo_loss,
     make_ppo_modules,
+    make_ppo_warmup,
     set_torch_threads,
 )
 from aegis.trainers.loop import (
@@ -101,6 +103,22 @@ def ppo_epochs(
     return n, out
 
 
+def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: int) -> float:
+    """Behaviour cloning of the scripted driver: ``updates`` Adam steps (an optimiser of its
+    own, ``lr``) of the squared distance between the policy's deterministic action and
+    ``expert_action`` on ``batch_size`` aggregated demonstrations each; returns the last
+    step's distance. The policy's and value's shared trunk moves with it."""
+    params = [q for q in loss.actor_network_params.values(True, True) if q.requires_grad]
+    opt = torch.optim.Adam(params, lr=lr)
+    mse = torch.zeros(())
+    for _ in range(updates):
+        _, mse = loss.imitation(demos.sample(batch_size))
+        opt.zero_grad(set_to_none=True)
+        mse.backward()
+        opt.step()
+    return float(mse.detach())
+
+
 def apply_scale_schedule(head: PPOPolicyHead, cfg: dict[str, Any], frames: int) -> None:
     """Set the policy's fixed std for a batch collected after ``frames`` frames
     (``network.scale_schedule``, linear from start to end over ``total_frames``); nothing
@@ -131,6 +149,9 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         loss.load_state_dict(ck["loss"])
         opt.load_state_dict(ck["opt"])
         p.load_state_dict(ck)
+    warm = make_ppo_warmup(cfg)  # the scripted driver drives the first batches
+    if warm is not None:
+        warm.step(p.frames)
     head = next(m for m in actor.modules() if isinstance(m, PPOPolicyHead))
     apply_scale_schedule(head, cfg, p.frames)
     demos = None
@@ -145,7 +166,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         return {"run_dir": str(run), "frames": p.frames, "updates": p.updates}
     collector = Collector(
         env,
-        actor,
+        actor if warm is None else TensorDictSequential(actor, warm),
         frames_per_batch=fpb,
         total_frames=remaining,
         auto_register_policy_transforms=True,
@@ -158,31 +179,38 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             n = batch.numel()
             p.collected(n)
             p.stats.update(batch)
-            # --- update: advantages, then epochs of minibatches
+            # --- update: advantages, then epochs of minibatches (a warm-up batch, driven by
+            # the scripted driver: cloning instead, on the aggregated demonstrations)
             t0 = time.perf_counter()
             with torch.no_grad():
                 gae(batch)
             if demos is not None:
                 demos.extend(batch.reshape(-1))
-            k, out = ppo_epochs(
-                loss,
-                opt,
-                batch,
-                epochs=o["epochs"],
-                minibatch=o["minibatch"],
-                max_grad_norm=o["max_grad_norm"],
-                demos=demos,
-                target_kl=o.get("target_kl"),
-            )
-            p.updates += k
+            if warm is not None and warm.active:
+                metrics = {"losses/bc_mse": clone_demonstrations(loss, demos, **cfg["bc"])}
+                metrics["train/expert_driven"] = 1.0
+                warm.step(n)
+            else:
+                k, out = ppo_epochs(
+                    loss,
+                    opt,
+                    batch,
+                    epochs=o["epochs"],
+                    minibatch=o["minibatch"],
+                    max_grad_norm=o["max_grad_norm"],
+                    demos=demos if loss.demo_bc > 0 else None,
+                    target_kl=o.get("target_kl"),
+                )
+                p.updates += k
+                metrics = {f"losses/{t}": float(out[t].detach()) for t in _TERMS}
+                metrics["losses/demo_mse"] = float(out["demo_mse"])
+                metrics["losses/demo_weight"] = loss.demo_weight
+                # how far the last minibatch moved the policy from the collecting one, and
+                # the batch's updates (fewer than epochs × minibatches: target_kl stopped)
+                metrics["losses/kl_approx"] = float(out["kl_approx"])
+                metrics["train/updates_per_batch"] = k
+                metrics["train/expert_driven"] = 0.0
             p.timers["update"] += time.perf_counter() - t0
-            metrics = {f"losses/{k}": float(out[k].detach()) for k in _TERMS}
-            metrics["losses/demo_mse"] = float(out["demo_mse"])
-            metrics["losses/demo_weight"] = loss.demo_weight
-            # how far the last minibatch moved the policy from the collecting one, and how
-            # many updates the batch took (fewer than epochs × minibatches: target_kl stopped)
-            metrics["losses/kl_approx"] = float(out["kl_approx"])
-            metrics["train/updates_per_batch"] = k
             # the policy's spread (pre-tanh std): wide, the sampled driver that collects and
             # the deterministic one that is evaluated are different drivers
             metrics["train/policy_scale"] = float(batch["scale"].mean())
