@@ -488,6 +488,29 @@ def test_ppo_demo_term_on_aggregated_states():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in loss.parameters())
 
 
+def test_ppo_demo_brake_weight_is_a_weighted_mean_over_hard_brakes():
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.manual_seed(0)
+    actor, _, loss = _ppo_demo_loss(1.0)
+    loss.demo_brake_weight = 4.0
+    demo = _batch(6).select("pixels")
+    expert = torch.tensor([[-1.0], [-0.9], [0.3], [0.0], [-0.2], [0.8]])  # 2 hard brakes
+    demo.set("expert_action", expert)
+    term, mse = loss.imitation(demo)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        se = (actor(demo.select("pixels").clone())["action"] - expert).pow(2).sum(-1)
+    w = torch.tensor([4.0, 4.0, 1.0, 1.0, 1.0, 1.0])
+    torch.testing.assert_close(term, (w * se).sum() / w.sum())
+    torch.testing.assert_close(mse, se.mean())  # the diagnostic stays the plain mean
+    with pytest.raises(ValueError, match="demo_brake_weight"):
+        cfg = _ppo_demo_cfg(1.0)
+        cfg["loss"]["demo_brake_weight"] = 0.0
+        from aegis.trainers.factories import make_ppo_loss, make_ppo_modules
+
+        make_ppo_loss(cfg, *make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,))))
+
+
 def test_ppo_demo_term_off_and_missing_labels():
     torch.manual_seed(0)
     actor, _, loss = _ppo_demo_loss(0.0)

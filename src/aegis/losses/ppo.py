@@ -59,6 +59,10 @@ class GuidedPPOLoss(ClipPPOLoss):
             scripted driver starts the policy and PPO alone finishes it. The scripted driver
             sees through occluders; a camera policy that copies its mean is pinned to a
             cruise it cannot justify, and PPO then buys caution with spread instead.
+        demo_brake_weight: weight of the states where the scripted driver brakes hard
+            (``expert_action`` < −0.5) in the demonstration term's average, relative to the
+            others' 1 (a weighted mean; 1 = plain). An MSE student under-brakes where the
+            teacher's full brake is a sharp function of what it sees.
         **kwargs: :class:`ClipPPOLoss` keyword arguments.
     """
 
@@ -72,6 +76,7 @@ class GuidedPPOLoss(ClipPPOLoss):
         demo_bc: float = 0.0,
         demo_form: str = "mean",
         demo_updates: int | None = None,
+        demo_brake_weight: float = 1.0,
         **kwargs,
     ) -> None:
         if demo_bc < 0:
@@ -80,7 +85,10 @@ class GuidedPPOLoss(ClipPPOLoss):
             raise ValueError(f"demo_form must be one of {DEMO_FORMS}, got {demo_form!r}")
         if demo_updates is not None and demo_updates <= 0:
             raise ValueError(f"demo_updates must be > 0 or None, got {demo_updates!r}")
+        if not demo_brake_weight > 0:
+            raise ValueError(f"demo_brake_weight must be > 0, got {demo_brake_weight!r}")
         super().__init__(actor_network, critic_network, **kwargs)
+        self.demo_brake_weight = float(demo_brake_weight)
         self.guidance = guidance
         self.ttc = ttc
         self.demo_bc = float(demo_bc)
@@ -126,12 +134,18 @@ class GuidedPPOLoss(ClipPPOLoss):
 
     def _imitation(self, td: TensorDictBase, dist) -> tuple[torch.Tensor, torch.Tensor]:
         expert = td.get("expert_action")
-        mse = (dist.deterministic_sample - expert).pow(2).sum(-1).mean()
+        se = (dist.deterministic_sample - expert).pow(2).sum(-1)
         if self.demo_form == "nll":
-            return -dist.log_prob(expert.clamp(-1 + 1e-3, 1 - 1e-3)).mean(), mse
-        if self.demo_form == "sample":
-            return (dist.rsample() - expert).pow(2).sum(-1).mean(), mse
-        return mse, mse
+            per_state = -dist.log_prob(expert.clamp(-1 + 1e-3, 1 - 1e-3))
+        elif self.demo_form == "sample":
+            per_state = (dist.rsample() - expert).pow(2).sum(-1)
+        else:
+            per_state = se
+        if self.demo_brake_weight == 1.0:
+            return per_state.mean(), se.mean()
+        hard = (expert < -0.5).any(-1)
+        w = torch.where(hard, self.demo_brake_weight, 1.0).to(se.dtype)
+        return (w * per_state).sum() / w.sum(), se.mean()
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         weight = self.demo_weight

@@ -138,6 +138,9 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         # 0: the demonstration term on each PPO minibatch's own states; N: on states drawn
         # from the last N collected (DAgger's aggregated data set; checkpointed)
         "demo_replay": 0,
+        # weight of the states where the scripted driver brakes hard (expert_action < -0.5)
+        # in the demonstration term's mean (1 = plain)
+        "demo_brake_weight": 1.0,
     },
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}

@@ -255,6 +255,7 @@ def make_ppo_loss(
         demo_bc=demo_weight(cfg),
         demo_form=lc.get("demo_form", "mean"),
         demo_updates=lc.get("demo_updates"),
+        demo_brake_weight=lc.get("demo_brake_weight", 1.0),
     )
     return loss
 
