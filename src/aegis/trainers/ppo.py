@@ -105,16 +105,17 @@ def ppo_epochs(
 
 def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: int) -> float:
     """Behaviour cloning of the scripted driver: ``updates`` Adam steps (an optimiser of its
-    own, ``lr``) of the squared distance between the policy's deterministic action and
-    ``expert_action`` on ``batch_size`` aggregated demonstrations each; returns the last
-    step's distance. The policy's and value's shared trunk moves with it."""
+    own, ``lr``) of the demonstration term's measure (:meth:`GuidedPPOLoss.imitation`:
+    ``demo_form``, ``demo_brake_weight``) on ``batch_size`` aggregated demonstrations each;
+    returns the last step's squared distance of the deterministic action to
+    ``expert_action``. The policy's and value's shared trunk moves with it."""
     params = [q for q in loss.actor_network_params.values(True, True) if q.requires_grad]
     opt = torch.optim.Adam(params, lr=lr)
     mse = torch.zeros(())
     for _ in range(updates):
-        _, mse = loss.imitation(demos.sample(batch_size))
+        term, mse = loss.imitation(demos.sample(batch_size))
         opt.zero_grad(set_to_none=True)
-        mse.backward()
+        term.backward()
         opt.step()
     return float(mse.detach())
 
