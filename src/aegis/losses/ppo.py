@@ -120,9 +120,10 @@ class GuidedPPOLoss(ClipPPOLoss):
         self.demo_updates_done += 1
 
     def imitation(self, states: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """The demonstration term's ``demo_form`` measure (unweighted) and the deterministic
-        action's squared distance, on ``states`` holding the actor's inputs and
-        ``expert_action`` (one actor pass with the loss's parameters)."""
+        """The demonstration term before its weight ``demo_bc`` (the ``demo_form`` measure,
+        averaged with ``demo_brake_weight``) and the deterministic action's plain mean squared
+        distance, on ``states`` holding the actor's inputs and ``expert_action`` (one actor
+        pass with the loss's parameters)."""
         td = states.copy()
         with (
             self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
