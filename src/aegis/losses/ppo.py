@@ -142,8 +142,6 @@ class GuidedPPOLoss(ClipPPOLoss):
             per_state = (dist.rsample() - expert).pow(2).sum(-1)
         else:
             per_state = se
-        if self.demo_brake_weight == 1.0:
-            return per_state.mean(), se.mean()
         hard = (expert < -0.5).any(-1)
         w = torch.where(hard, self.demo_brake_weight, 1.0).to(se.dtype)
         return (w * per_state).sum() / w.sum(), se.mean()

@@ -195,6 +195,11 @@ def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate((p[0], tuple(p[1]), p[2]))
 
 
+def trainable(module_params) -> list[torch.nn.Parameter]:
+    """The parameters of a loss's functional ``*_network_params`` that an optimiser steps."""
+    return [p for p in module_params.values(True, True) if p.requires_grad]
+
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % (2**32))

@@ -27,6 +27,7 @@ from aegis.trainers.common import (
     run_main,
     save_checkpoint,
     seed_everything,
+    trainable,
 )
 from aegis.trainers.factories import (
     make_demo_buffer,
@@ -109,8 +110,7 @@ def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: in
     ``demo_form``, ``demo_brake_weight``) on ``batch_size`` aggregated demonstrations each;
     returns the last step's squared distance of the deterministic action to
     ``expert_action``. The policy's and value's shared trunk moves with it."""
-    params = [q for q in loss.actor_network_params.values(True, True) if q.requires_grad]
-    opt = torch.optim.Adam(params, lr=lr)
+    opt = torch.optim.Adam(trainable(loss.actor_network_params), lr=lr)
     mse = torch.zeros(())
     for _ in range(updates):
         term, mse = loss.imitation(demos.sample(batch_size))

@@ -26,6 +26,7 @@ from aegis.trainers.common import (
     run_main,
     save_checkpoint,
     seed_everything,
+    trainable,
 )
 from aegis.trainers.factories import (
     expert_warmup,
@@ -48,10 +49,6 @@ from aegis.trainers.progress import Progress
 from aegis.trainers.shaping import shape_progress
 
 log = logging.getLogger(__name__)
-
-
-def _params(module_params) -> list[torch.nn.Parameter]:
-    return [p for p in module_params.values(True, True) if p.requires_grad]
 
 
 class TD3Learner:
@@ -83,8 +80,10 @@ class TD3Learner:
         self.loss = loss
         self.policy_delay = int(policy_delay)
         self.updater = SoftUpdate(loss, tau=tau)
-        self.opt_a = torch.optim.Adam(_params(loss.actor_network_params), lr=lr_actor, fused=True)
-        self.opt_c = torch.optim.Adam(_params(loss.qvalue_network_params), lr=lr_critic, fused=True)
+        self.opt_a = torch.optim.Adam(trainable(loss.actor_network_params), lr=lr_actor, fused=True)
+        self.opt_c = torch.optim.Adam(
+            trainable(loss.qvalue_network_params), lr=lr_critic, fused=True
+        )
         self.sch_a = torch.optim.lr_scheduler.ExponentialLR(self.opt_a, gamma=lr_decay)
         self.sch_c = torch.optim.lr_scheduler.ExponentialLR(self.opt_c, gamma=lr_decay)
 
@@ -161,7 +160,7 @@ def bc_pretrain(
 ) -> float:
     """Behaviour cloning: fit the actor's action to ``key`` (MSE) on replay samples; returns
     the last batch's MSE. The paper's BC baseline starts RL from such a pretrained policy."""
-    params = _params(loss.actor_network_params)
+    params = trainable(loss.actor_network_params)
     opt = torch.optim.Adam(params, lr=lr)
     mse = torch.zeros(())
     for _ in range(updates):
