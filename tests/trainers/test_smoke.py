@@ -210,6 +210,9 @@ def test_killed_run_resumes(tmp_path):
         p.wait()
     killed = _ckpt(run)
     assert 200 <= killed["frames"] < 400
+    r = _run(args)  # without --resume the killed run's checkpoint is not overwritten
+    assert r.returncode != 0 and "already holds a checkpoint" in r.stderr
+    assert _ckpt(run)["frames"] == killed["frames"]
     r = _run([*args, "--resume"])
     assert r.returncode == 0, r.stderr[-3000:]
     done = _ckpt(run)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import fcntl
 import logging
 import os
 import random
@@ -98,7 +99,10 @@ def git_hash() -> str:
         return "unknown"
 
 
-def make_run_dir(cfg: dict[str, Any]) -> Path:
+def make_run_dir(cfg: dict[str, Any], *, resume: bool = False) -> Path:
+    """Create (or reopen, ``resume``) the run directory, lock it for this process and write
+    the resolved config and git hash into it. A fresh run refuses a directory that already
+    holds a checkpoint; a second trainer refuses a directory another process holds."""
     if cfg["run_dir"] is None:
         e = cfg["env"]
         stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -108,9 +112,43 @@ def make_run_dir(cfg: dict[str, Any]) -> Path:
         )
     run = Path(cfg["run_dir"])
     run.mkdir(parents=True, exist_ok=True)
+    lock_run_dir(run)
+    if not resume and (run / "checkpoint.pt").exists():
+        raise ValueError(
+            f"run directory {str(run)!r} already holds a checkpoint: pass --resume to continue "
+            "it, or choose another --run-dir"
+        )
     atomic_write_text(run / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
     atomic_write_text(run / "git.txt", git_hash() + "\n")
     return run
+
+
+_LOCKS: dict[Path, Any] = {}
+
+
+def lock_run_dir(run: Path) -> None:
+    """Hold an exclusive ``flock`` on ``run/.lock`` until this process exits (the kernel
+    drops it when the process dies, so a killed run leaves no stale lock). Re-entrant within
+    one process: a run resumed in the same process keeps its lock."""
+    key = run.resolve()
+    if key in _LOCKS:
+        return
+    fh = open(run / ".lock", "a+")  # held open for the life of the process
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        holder = fh.read().strip() or "unknown"
+        fh.close()
+        raise RuntimeError(
+            f"run directory {str(run)!r} is in use by another trainer (pid {holder}); "
+            "two trainers in one run directory would interleave their checkpoints and metrics"
+        ) from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"{os.getpid()}\n")
+    fh.flush()
+    _LOCKS[key] = fh
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -135,7 +135,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     # --- setup: env (+ human attention), shared-trunk actor / value, loss, GAE, Adam
     set_torch_threads(cfg["threads"])
     seed_everything(cfg["seed"])
-    run = make_run_dir(cfg)
+    run = make_run_dir(cfg, resume=resume)
     env = make_env(cfg)
     env.set_seed(cfg["seed"])
     att = add_attention(env, cfg)
