@@ -134,5 +134,9 @@ def test_ppo_target_kl_stops_the_batch_at_the_first_minibatch_past_it():
         return ppo_epochs(loss, opt, batch, **kw)[0], loss.calls
 
     assert updates(None) == (12, 12)  # 3 epochs × 4 minibatches
+    loss = _DriftingLoss()
+    opt = torch.optim.SGD(loss.parameters(), lr=0.1)
+    _, _, means = ppo_epochs(loss, opt, batch, epochs=1, minibatch=8, max_grad_norm=1.0)
+    assert means == {"kl_approx": pytest.approx(0.025)}  # mean of 0.01 … 0.04
     # KL 0.01, 0.02, 0.03 step; 0.04 > 1.5 × 0.02 stops before its step
     assert updates(0.02) == (3, 4)

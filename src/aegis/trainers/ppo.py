@@ -71,10 +71,12 @@ def ppo_epochs(
     max_grad_norm: float,
     demos=None,
     target_kl: float | None = None,
-) -> tuple[int, dict]:
+) -> tuple[int, dict, dict[str, float]]:
     """``epochs`` passes over ``batch`` (advantages already in it) in shuffled minibatches
     of ``minibatch`` (TorchRL's ``SamplerWithoutReplacement``): one clipped step of the sum
-    of the loss terms each; returns the number of updates and the last loss output.
+    of the loss terms each; returns the number of updates, the last loss output and the
+    means over the batch's minibatches of ``kl_approx`` and ``clip_fraction`` (the share of
+    samples whose ratio is clipped: their objective gradient is zero).
     ``demos``: a :func:`make_demo_buffer` the demonstration term draws its states from
     (nested under ``"demo"`` in each minibatch). ``target_kl``: the batch's updates stop at
     the first minibatch whose approximate KL from the collecting policy exceeds 1.5 ×
@@ -86,14 +88,18 @@ def ppo_epochs(
         batch_size=minibatch,
     )
     rb.extend(batch.reshape(-1))
-    n, out = 0, None
+    n, out, sums, seen = 0, None, {}, 0
     for _ in range(epochs):
         for mb in rb:
             if demos is not None:
                 mb.set("demo", demos.sample(mb.numel()))
             out = loss(mb)
+            seen += 1
+            for key in ("kl_approx", "clip_fraction"):
+                if key in out.keys():
+                    sums[key] = sums.get(key, 0.0) + float(out[key])
             if target_kl is not None and float(out["kl_approx"]) > 1.5 * target_kl:
-                return n, out
+                return n, out, {k: v / seen for k, v in sums.items()}
             total = sum(out[k] for k in _TERMS)
             opt.zero_grad(set_to_none=True)
             total.backward()
@@ -101,7 +107,7 @@ def ppo_epochs(
             opt.step()
             loss.step()
             n += 1
-    return n, out
+    return n, out, {k: v / seen for k, v in sums.items()}
 
 
 def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: int) -> float:
@@ -192,7 +198,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 metrics["train/expert_driven"] = 1.0
                 warm.step(n)
             else:
-                k, out = ppo_epochs(
+                k, out, means = ppo_epochs(
                     loss,
                     opt,
                     batch,
@@ -209,6 +215,9 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 # how far the last minibatch moved the policy from the collecting one, and
                 # the batch's updates (fewer than epochs × minibatches: target_kl stopped)
                 metrics["losses/kl_approx"] = float(out["kl_approx"])
+                # … and over the whole batch: with a large demonstration term the policy moves
+                # past the clip within the batch, and PPO's objective stops contributing
+                metrics.update({f"losses/{k}_batch_mean": v for k, v in means.items()})
                 metrics["train/updates_per_batch"] = k
                 metrics["train/expert_driven"] = 0.0
             p.timers["update"] += time.perf_counter() - t0
