@@ -2,7 +2,7 @@
 
     python benchmarks/learning_curves.py --scenarios left_turn car_following \\
         --methods aegis vanilla --seeds 0 1 2 --frames 8000 [--parallel 2] [--extra --k=v …]
-    python benchmarks/learning_curves.py --algo ppo --scenarios dos1 dos2 dos3 dos4 --frames 24576
+    python benchmarks/learning_curves.py --algo ppo --scenarios dos1 dos2 dos3 dos4 --frames 8192
 
 Each run is a real ``aegis.trainers.td3`` / ``ppo`` process (one torch thread; ``--parallel``
 runs at once); the script reads the runs' csv metrics and prints eval success per evaluated

@@ -53,6 +53,9 @@ BUDGETS = {
         ),
         ppo_overrides=(
             "collector.frames_per_batch=64",
+            "collector.init_random_frames=64",  # the YAMLs' warm-up batch, shrunk with it
+            "bc.updates=3",
+            "loss.demo_replay=128",
             "optim.epochs=1",
             "optim.minibatch=32",
             "eval.every_frames=64",
@@ -62,11 +65,12 @@ BUDGETS = {
     ),
     # TD3: the README main job's 8,000 decisions for the left turn; car following its YAML's
     # 16,000 (8,000 of scripted warm-up and the clone, then 8,000 of TD3); PPO at its YAML's
-    # 24,576 decisions (~25 min a run here, two at a time)
+    # 8,192 decisions (a cloned warm-up batch, then three PPO batches: ~32 min a run here,
+    # two at a time)
     "full": Budget(
         "full",
         td3_frames={"car_following": 16_000, "left_turn": 8_000},
-        ppo_frames=24_576,
+        ppo_frames=8_192,
         episodes=10,
         seeds=5,
         corruption=(0.0, 0.1, 0.2, 0.3),
