@@ -8,6 +8,7 @@ Same run directory, logging, checkpoint and ``--resume`` behaviour as the TD3 tr
 
 from __future__ import annotations
 
+import itertools
 import logging
 import time
 from typing import Any
@@ -88,26 +89,25 @@ def ppo_epochs(
         batch_size=minibatch,
     )
     rb.extend(batch.reshape(-1))
-    n, out, sums, seen = 0, None, {}, 0
-    for _ in range(epochs):
-        for mb in rb:
-            if demos is not None:
-                mb.set("demo", demos.sample(mb.numel()))
-            out = loss(mb)
-            seen += 1
-            for key in ("kl_approx", "clip_fraction"):
-                if key in out.keys():
-                    sums[key] = sums.get(key, 0.0) + float(out[key])
-            if target_kl is not None and float(out["kl_approx"]) > 1.5 * target_kl:
-                return n, out, {k: v / seen for k, v in sums.items()}
-            total = sum(out[k] for k in _TERMS)
-            opt.zero_grad(set_to_none=True)
-            total.backward()
-            torch.nn.utils.clip_grad_norm_(loss.parameters(), max_grad_norm)
-            opt.step()
-            loss.step()
-            n += 1
-    return n, out, {k: v / seen for k, v in sums.items()}
+    n, out = 0, None
+    seen: dict[str, list[float]] = {}  # kl_approx / clip_fraction of every minibatch
+    for mb in itertools.chain.from_iterable(rb for _ in range(epochs)):  # a pass = an epoch
+        if demos is not None:
+            mb.set("demo", demos.sample(mb.numel()))
+        out = loss(mb)
+        for key in ("kl_approx", "clip_fraction"):
+            if key in out.keys():
+                seen.setdefault(key, []).append(float(out[key]))
+        if target_kl is not None and seen["kl_approx"][-1] > 1.5 * target_kl:
+            break
+        total = sum(out[k] for k in _TERMS)
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(loss.parameters(), max_grad_norm)
+        opt.step()
+        loss.step()
+        n += 1
+    return n, out, {k: sum(v) / len(v) for k, v in seen.items()}
 
 
 def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: int) -> float:
