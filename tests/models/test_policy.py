@@ -169,3 +169,36 @@ def test_ppo_head_with_a_fixed_std_that_is_not_learned():
         PPOPolicyHead(10, hidden=8).set_scale(0.2)
     with pytest.raises(ValueError, match="fixed_scale"):
         PPOPolicyHead(10, fixed_scale=0.4, max_scale=0.6)
+
+
+def test_class_ids_as_one_scalar_channel_or_one_hot_groups():
+    """Default: one channel per frame, id / (N − 1), cameras side by side. Groups: one 0/1
+    channel per group and frame, 1 exactly where the pixel's class is in the group (sky in
+    none), so a pedestrian is its own channel and not a value near sky's and car's."""
+    from aegis.envs.classes import CAR, CLASS_GROUPS, NUM_CLASSES, PEDESTRIAN, ROAD, SKY
+    from aegis.models.policy import _side_by_side
+
+    px = torch.full((1, 6, 45, 80), ROAD, dtype=torch.uint8)  # 2 frames × 3 cameras
+    px[0, 4, 10, 20] = PEDESTRIAN  # frame 1, camera 1
+    px[0, 5, 30, 5] = CAR  # frame 1, camera 2
+    px[0, 0, 0, 0] = SKY  # frame 0, camera 0
+    ids, _ = _side_by_side(px, 2, 3)
+    assert ids.shape == (1, 2, 45, 240)
+    assert ids[0, 1, 10, 80 + 20] == PEDESTRIAN / (NUM_CLASSES - 1)
+    assert ids[0, 1, 30, 160 + 5] == CAR / (NUM_CLASSES - 1)
+
+    groups = list(CLASS_GROUPS)
+    enc = PPOTrunk(n_cameras=3, frames=2, class_groups=list(CLASS_GROUPS.values())).encoder
+    x, _ = _side_by_side(px, 2, 3, enc.class_table)
+    k = len(groups)
+    assert x.shape == (1, 2 * k, 45, 240) and set(x.unique().tolist()) == {0.0, 1.0}
+    person = x[0, k + groups.index("person")]  # frame 1's person channel
+    assert person.sum() == 1 and person[10, 80 + 20] == 1
+    assert x[0, k + groups.index("vehicle"), 30, 160 + 5] == 1
+    assert x[0, :k, 0, 0].sum() == 0  # sky: no group
+    assert x[0, groups.index("drivable")].sum() == 45 * 240 - 1
+    assert enc.conv[0].in_channels == 2 * k
+    feat, att = PPOTrunk(n_cameras=3, frames=2, class_groups=list(CLASS_GROUPS.values()))(px)
+    assert feat.shape == (1, 56 * 7 * 12) and att.shape == (1, 7, 56)
+    with pytest.raises(ValueError, match="at least one group"):
+        PPOTrunk(n_cameras=3, class_groups=[])

@@ -214,3 +214,11 @@ def test_ppo_policy_and_value_share_one_trunk():
     n_loss = sum(p.numel() for p in loss.parameters())
     n_sep = sum(p.numel() for p in actor.parameters()) + sum(p.numel() for p in critic.parameters())
     assert n_loss < n_sep - n_trunk / 2  # optimised once, not twice
+
+
+def test_class_encoding_groups_builds_a_one_hot_encoder_and_an_unknown_one_is_refused():
+    cfg = load_config("ppo", scenario="dos1", overrides=[("network.class_encoding", "groups")])
+    actor, _ = make_ppo_modules(cfg, SPEC)
+    assert actor.module[0].module.encoder.class_table.shape[1] == 5
+    with pytest.raises(ValueError, match=r"class_encoding must be one of \('id', 'groups'\)"):
+        load_config("ppo", scenario="dos1", overrides=[("network.class_encoding", "onehot")])

@@ -3,14 +3,15 @@
 # speed as an input after a LayerNorm trunk; a policy std on a schedule (0.5 -> 0.1, not
 # learned); a first batch driven by the scripted driver that counts only what the cameras
 # showed, cloned into the policy; and that driver's action on every collected state as a
-# demonstration term over all the states so far, its hard brakes weighted 4 (DAgger-style;
-# docs/training.md "PPO on DOS")
+# demonstration term over all the states so far, its hard brakes weighted 4 (DAgger-style);
+# and the class ids one-hot in groups, not one scalar channel, so that a few pedestrian
+# pixels stand out (docs/training.md "PPO on DOS")
 method: aegis
 total_frames: 8192
 env: {scenario: dos2, town: train, case: train, frames: 3, action_repeat: 4,
       teacher: seen}
 network: {channels: [6, 16], d: 12, hidden: 256, trunk_features: 256, speed_input: true,
-          scale_schedule: [0.5, 0.1]}
+          scale_schedule: [0.5, 0.1], class_encoding: groups}
 collector: {frames_per_batch: 2048, init_random_frames: 2048}
 bc: {updates: 500}
 optim: {lr: 0.0001, epochs: 4, minibatch: 64, max_grad_norm: 0.5}

@@ -72,6 +72,31 @@ CLASS_IDS: dict[str, int] = {name: cid for cid, name in CLASS_NAMES.items()}
 #: Classes a driver must not hit (used by the focus-category analysis and the observers).
 ACTOR_CLASSES = (PEDESTRIAN, RIDER, CAR, TRUCK, BUS, MOTORCYCLE, BICYCLE)
 
+#: The policy encoder's one-hot class groups (``network.class_encoding: groups``): one input
+#: channel per group, 1 where a pixel's class is in it; sky and unlabeled are in none (all 0).
+CLASS_GROUPS: dict[str, tuple[int, ...]] = {
+    "drivable": (ROAD, ROAD_LINE, BRIDGE),
+    "walkable": (SIDEWALK, TERRAIN, GROUND),
+    "structure": (
+        BUILDING,
+        WALL,
+        FENCE,
+        POLE,
+        TRAFFIC_LIGHT,
+        TRAFFIC_SIGN,
+        VEGETATION,
+        STATIC,
+        DYNAMIC,
+        OTHER,
+        WATER,
+        RAIL_TRACK,
+        GUARD_RAIL,
+    ),
+    "vehicle": (CAR, TRUCK, BUS, TRAIN, MOTORCYCLE, BICYCLE),
+    "person": (PEDESTRIAN, RIDER),
+}
+
+
 # CARLA's Cityscapes palette (RGB), indexed by class id.
 PALETTE = np.array(
     [

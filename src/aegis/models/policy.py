@@ -16,6 +16,7 @@ Paper: https://doi.org/10.1145/3706598.3713520 (CHI 2025); original code ALEX95G
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from tensordict.nn import AddStateIndependentNormalScale
@@ -55,16 +56,21 @@ def token_cells(maps: torch.Tensor, grid: tuple[int, int], height: int = 45) -> 
     return torch.nn.functional.avg_pool2d(x, TOKEN_STRIDE)
 
 
-def _side_by_side(pixels: torch.Tensor, frames: int, n_cameras: int) -> torch.Tensor:
-    """``(B, frames·n_cameras, H, W)`` class ids → ``(B, frames, H, n_cameras·W)`` floats."""
+def _side_by_side(
+    pixels: torch.Tensor, frames: int, n_cameras: int, table: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Size]:
+    """``(B, frames·n_cameras, H, W)`` class ids → ``(B, frames·k, H, n_cameras·W)`` floats,
+    the cameras side by side: ``k = 1`` channel per frame holding id / (N − 1) when
+    ``table`` is None, else the ``k`` values of the class's row of ``table`` (N, k)."""
     lead = pixels.shape[:-3]
-    x = pixels.reshape(-1, frames, n_cameras, *pixels.shape[-2:]).float()
-    x = x / float(NUM_CLASSES - 1)
-    if n_cameras > 1:
-        x = x.permute(0, 1, 3, 2, 4).reshape(x.shape[0], frames, x.shape[3], -1)
+    h, w = pixels.shape[-2:]
+    x = pixels.reshape(-1, frames, n_cameras, h, w)
+    if table is None:
+        x = (x.float() / float(NUM_CLASSES - 1)).unsqueeze(-1)  # (B, F, C, H, W, 1)
     else:
-        x = x[:, :, 0]
-    return x, lead
+        x = table[x.long()]  # (B, F, C, H, W, k)
+    x = x.permute(0, 1, 5, 3, 2, 4)  # (B, F, k, H, C, W)
+    return x.reshape(x.shape[0], -1, h, n_cameras * w), lead
 
 
 class AttentionEncoder(nn.Module):
@@ -78,6 +84,11 @@ class AttentionEncoder(nn.Module):
         d: token latent size of Q, K, V.
         channels_last: run the convolutions on channels-last tensors (~20% faster on this
             CPU; not allowed under ``vmap``).
+        class_groups: ``None``: each frame enters the CNN as one channel, class id / (N − 1)
+            (the ids as numbers: neighbouring ids — pedestrian 12 between sky 11 and car 14 —
+            look alike to the first convolution, and a few pedestrian pixels are a faint bump
+            in that field); groups of class ids (e.g. :data:`~aegis.envs.classes.CLASS_GROUPS`
+            values): one 0/1 channel per group and frame (a fixed one-hot, not learned).
     """
 
     def __init__(
@@ -90,13 +101,25 @@ class AttentionEncoder(nn.Module):
         channels: tuple[int, int] = (6, 16),
         d: int = 12,
         channels_last: bool = True,
+        class_groups: Sequence[Sequence[int]] | None = None,
     ) -> None:
         super().__init__()
         if frames < 1 or n_cameras < 1:
             raise ValueError(f"frames and n_cameras must be >= 1, got {frames!r}, {n_cameras!r}")
         self.frames, self.n_cameras, self.d = frames, n_cameras, d
+        k = 1
+        if class_groups is None:
+            self.class_table = None
+        else:
+            if len(class_groups) == 0:
+                raise ValueError(f"class_groups must hold at least one group, got {class_groups!r}")
+            table = torch.zeros(NUM_CLASSES, len(class_groups))
+            for g, ids in enumerate(class_groups):
+                table[list(ids), g] = 1.0
+            k = len(class_groups)
+            self.register_buffer("class_table", table, persistent=False)
         self.conv = nn.Sequential(
-            nn.Conv2d(frames, channels[0], 6),
+            nn.Conv2d(frames * k, channels[0], 6),
             nn.ReLU(),
             nn.MaxPool2d(2),
             nn.Conv2d(channels[0], channels[1], 6),
@@ -120,7 +143,7 @@ class AttentionEncoder(nn.Module):
     def forward(self, pixels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Size]:
         """Returns the flattened attention output ``E`` (B, n·d), the machine-attention map
         (B, gh, gw) and the leading batch shape of the input."""
-        x, lead = _side_by_side(pixels, self.frames, self.n_cameras)
+        x, lead = _side_by_side(pixels, self.frames, self.n_cameras, self.class_table)
         feat = self.conv(x.contiguous(memory_format=self.memory_format))  # (B, C, gh, gw)
         tokens = feat.flatten(2).transpose(1, 2)  # (B, n, C)
         tokens = torch.cat([tokens, self.coords.expand(tokens.shape[0], -1, -1)], dim=-1)

@@ -32,7 +32,9 @@ _COMMON: dict[str, Any] = {
         # counting only what the cameras showed) | pixels (DOS: the pixel driver)
         "teacher": "scripted",
     },
-    "network": {"channels": [6, 16], "d": 12, "hidden": 256},
+    # class_encoding: id = each frame one channel, class id / (N - 1) (the paper's single
+    # channel); groups = one 0/1 channel per class group (aegis.envs.classes.CLASS_GROUPS)
+    "network": {"channels": [6, 16], "d": 12, "hidden": 256, "class_encoding": "id"},
     "attention": {"grid": None, "switch_off": True},  # maps on the machine grid; off after window
     # periodic train-town evaluations keep the best actor; at the end it drives the unseen
     # test town (test_episodes seeds; DOS: the 20 evaluation cases)
@@ -160,6 +162,8 @@ PPO_DEFAULTS["network"] = {
 }
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
+#: network.class_encoding values (factories.class_groups)
+CLASS_ENCODINGS = ("id", "groups")
 #: the shipped YAMLs (package data: a wheel install has them too)
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
@@ -274,6 +278,9 @@ def validate(cfg: dict[str, Any]) -> None:
                 "PPO's scripted warm-up fills the aggregated demonstrations: it needs "
                 f"loss.demo_replay > 0, got {cfg['loss']['demo_replay']!r}"
             )
+    enc = cfg["network"].get("class_encoding", "id")
+    if enc not in CLASS_ENCODINGS:
+        raise ValueError(f"network.class_encoding must be one of {CLASS_ENCODINGS}, got {enc!r}")
     kl = cfg["optim"].get("target_kl")
     if kl is not None and not kl > 0:
         raise ValueError(f"optim.target_kl must be > 0 or None, got {kl!r}")

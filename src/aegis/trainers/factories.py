@@ -16,6 +16,7 @@ from torchrl.modules import (
 )
 from torchrl.objectives.value import GAE
 
+from aegis.envs.classes import CLASS_GROUPS
 from aegis.envs.torchrl_env import AegisEnv
 from aegis.losses import AttentionGuidanceLoss, CAMTarget, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
 from aegis.models import (
@@ -28,6 +29,7 @@ from aegis.models import (
 )
 from aegis.models.exploration import ExpertWarmup
 from aegis.models.policy import AttentionEncoder, grid_shape
+from aegis.trainers.config import CLASS_ENCODINGS
 from aegis.trainers.replay import FrameStackReplay
 
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
@@ -100,7 +102,18 @@ def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
         "n_cameras": n_cameras(cfg["env"]["scenario"]),
         "channels": tuple(n["channels"]),
         "d": n["d"],
+        "class_groups": class_groups(n.get("class_encoding", "id")),
     }
+
+
+def class_groups(encoding: str) -> list[tuple[int, ...]] | None:
+    """``network.class_encoding`` → the encoder's ``class_groups``: ``id`` (one channel of
+    class id / (N − 1) per frame) → None; ``groups`` → :data:`CLASS_GROUPS` (one-hot)."""
+    if encoding not in CLASS_ENCODINGS:
+        raise ValueError(
+            f"network.class_encoding must be one of {CLASS_ENCODINGS}, got {encoding!r}"
+        )
+    return list(CLASS_GROUPS.values()) if encoding == "groups" else None
 
 
 def make_td3_actor(cfg: dict[str, Any]) -> TensorDictModule:
