@@ -13,8 +13,9 @@ prints the share of wall-clock spent collecting (env + policy), in the attention
 and in updates.
 Part 3 times a PPO minibatch on DOS (three cameras: a 7×56 token grid) with the policy and the
 value network on separate encoders (the earliest layout), on one shared trunk that the loss
-runs twice (policy, then value), and on one trunk pass per minibatch (the trainer's), and what
-a run's updates cost at the shipped budget and epochs.
+runs twice (policy, then value), and on one trunk pass per minibatch (the trainer's), all
+with the class ids as one channel per frame; then the trainer's layout with the one-hot class
+groups of the DOS1 / DOS2 YAMLs; and what a run's updates cost at the shipped budget and epochs.
 """
 
 from __future__ import annotations
@@ -120,13 +121,20 @@ def updates_per_second(
     return n / (time.perf_counter() - t)
 
 
-def ppo_seconds_per_minibatch(threads: int, n: int, *, layout: str, minibatch: int = 64) -> float:
+def ppo_seconds_per_minibatch(
+    threads: int, n: int, *, layout: str, minibatch: int = 64, encoding: str = "id"
+) -> float:
     """Seconds per PPO minibatch update (DOS1, three cameras). ``layout``: ``separate`` (the
     value network on an encoder of its own), ``twice`` (one shared trunk, run by the policy
     and again by the value term), ``once`` (the trainer's: the value head reads the policy
-    pass's features)."""
+    pass's features). ``encoding``: ``network.class_encoding`` (``id``: one channel per
+    frame; ``groups``: five one-hot channels per frame, the DOS1 / DOS2 YAMLs')."""
     torch.set_num_threads(threads)
-    cfg = load_config("ppo", scenario="dos1", overrides=[("method", "vanilla")])
+    cfg = load_config(
+        "ppo",
+        scenario="dos1",
+        overrides=[("method", "vanilla"), ("network.class_encoding", encoding)],
+    )
     spec = Bounded(-1.0, 1.0, (1,))
     actor, critic = make_ppo_modules(cfg, spec)
     if layout == "separate":
@@ -257,6 +265,13 @@ def main() -> None:
     prow = [
         (f"{name}, {t} thread{'s' * (t > 1)}", ppo_seconds_per_minibatch(t, 5, layout=key))
         for key, name in layouts.items()
+        for t in (1, 2)
+    ]
+    prow += [
+        (
+            f"run once, one-hot class groups, {t} thread{'s' * (t > 1)}",
+            ppo_seconds_per_minibatch(t, 5, layout="once", encoding="groups"),
+        )
         for t in (1, 2)
     ]
     for name, sec in prow:

@@ -32,7 +32,7 @@ _COMMON: dict[str, Any] = {
         # counting only what the cameras showed) | pixels (DOS: the pixel driver)
         "teacher": "scripted",
     },
-    # class_encoding: id = each frame one channel, class id / (N - 1) (the paper's single
+    # class_encoding: id = each frame one channel, class id / (N - 1) (the original single
     # channel); groups = one 0/1 channel per class group (aegis.envs.classes.CLASS_GROUPS)
     "network": {"channels": [6, 16], "d": 12, "hidden": 256, "class_encoding": "id"},
     "attention": {"grid": None, "switch_off": True},  # maps on the machine grid; off after window
