@@ -29,7 +29,6 @@ from aegis.models import (
 )
 from aegis.models.exploration import ExpertWarmup
 from aegis.models.policy import AttentionEncoder, grid_shape
-from aegis.trainers.config import CLASS_ENCODINGS
 from aegis.trainers.replay import FrameStackReplay
 
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
@@ -107,13 +106,10 @@ def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def class_groups(encoding: str) -> list[tuple[int, ...]] | None:
-    """``network.class_encoding`` → the encoder's ``class_groups``: ``id`` (one channel of
-    class id / (N − 1) per frame) → None; ``groups`` → :data:`CLASS_GROUPS` (one-hot)."""
-    if encoding not in CLASS_ENCODINGS:
-        raise ValueError(
-            f"network.class_encoding must be one of {CLASS_ENCODINGS}, got {encoding!r}"
-        )
-    return list(CLASS_GROUPS.values()) if encoding == "groups" else None
+    """``network.class_encoding`` (checked by the config's ``validate``) → the encoder's
+    ``class_groups``: ``id`` (one channel of class id / (N − 1) per frame) → None;
+    ``groups`` → :data:`CLASS_GROUPS` (one-hot). Any other name: ``KeyError``."""
+    return {"id": None, "groups": list(CLASS_GROUPS.values())}[encoding]
 
 
 def make_td3_actor(cfg: dict[str, Any]) -> TensorDictModule:
