@@ -334,3 +334,25 @@ def test_seen_actors_needs_instance_images(core_factory):
     core.reset(0)
     with pytest.raises(ValueError, match="instance"):
         core.seen_actors()
+
+
+def test_the_dos2_recipe_teacher_leaves_margin_to_the_time_limit(core_factory):
+    """The DOS2 YAML's teacher cruises at 12 m/s once past the crosswalk
+    (``expert.cruise_past``) instead of 7: on train cases 0 and 1 it reaches the goal with
+    ≥ 4 s of the 30 s limit to spare, where the default needs more than 28 s."""
+    from aegis.trainers.config import load_config
+
+    shipped = load_config("ppo", scenario="dos2")["env"]["scenario_config"]
+    times = {}
+    for label, config in (("default", None), ("shipped", shipped)):
+        core = core_factory(
+            "dos2", town="train", case=0, instance=True, action_repeat=4, config=config
+        )
+        times[label] = []
+        for case in (0, 1):
+            core.scenario.case = case
+            r = _episode(core, lambda c: c.expert_action(seen_only=True), 0)
+            assert r["goal"], (label, case, r)
+            times[label].append(core.sim.time)
+    assert max(times["shipped"]) <= 26.0, times
+    assert max(times["default"]) > 28.0, times

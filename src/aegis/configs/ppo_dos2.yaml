@@ -5,11 +5,12 @@
 # showed, cloned into the policy; and that driver's action on every collected state as a
 # demonstration term over all the states so far, its hard brakes weighted 4 (DAgger-style);
 # and the class ids one-hot in groups, not one scalar channel, so that a few pedestrian
-# pixels stand out (docs/training.md "PPO on DOS")
+# pixels stand out; and that driver cruising at 12 m/s once past the crosswalk, not 7: at 7 it
+# needed 27-29 s of the 30 s limit (docs/training.md "PPO on DOS")
 method: aegis
 total_frames: 8192
 env: {scenario: dos2, town: train, case: train, frames: 3, action_repeat: 4,
-      teacher: seen}
+      teacher: seen, scenario_config: {expert: {cruise_past: 12.0}}}
 network: {channels: [6, 16], d: 12, hidden: 256, trunk_features: 256, speed_input: true,
           scale_schedule: [0.5, 0.1], class_encoding: groups}
 collector: {frames_per_batch: 2048, init_random_frames: 2048}

@@ -45,12 +45,18 @@ EVAL_CASES = tuple(range(5, N_CASES))
 #: ego — ran ahead of it and crossed in front: holding the throttle at 0 reached the goal
 #: in 15–80 % of the cases of every DOS scenario.)
 COMMITTED_FLOOR = 0.5
-#: the camera-consistent scripted driver (``seen`` given to ``expert_action``) cruises at no
-#: more than APPROACH_SPEED [m/s] within APPROACH_DISTANCE [m] of the conflict point (the
-#: crosswalk / junction beside the occluder), so that an actor leaving the shadow is seen in
-#: time to stop
-APPROACH_DISTANCE = 40.0
-APPROACH_SPEED = 5.0
+#: the scripted driver's speeds (scenario config ``expert``): it cruises at ``cruise``
+#: [m/s], and at ``cruise_past`` [m/s] once its box centre is past the conflict point (the
+#: crosswalk / junction beside the occluder); seeing only what the cameras show (``seen``
+#: given to ``expert_action``), it keeps to at most ``approach_speed`` [m/s] within
+#: ``approach_distance`` [m] before the conflict point, so that an actor leaving the shadow
+#: is seen in time to stop
+EXPERT_SPEEDS = {
+    "cruise": 7.0,
+    "cruise_past": 7.0,
+    "approach_speed": 5.0,
+    "approach_distance": 40.0,
+}
 
 CaseSpec = int | Literal["train", "eval"]
 
@@ -84,7 +90,7 @@ class DOSScenario(Scenario):
     @classmethod
     def default_config(cls) -> dict[str, Any]:
         cfg = super().default_config()
-        cfg.update(time_limit=300, goal_after=15.0)
+        cfg.update(time_limit=300, goal_after=15.0, expert=dict(EXPERT_SPEEDS))
         cfg["reward"]["idle"] = -0.2
         return cfg
 
@@ -183,25 +189,30 @@ class DOSScenario(Scenario):
         self, world: WorldSnapshot, s_ego: float, *, seen: np.ndarray | None = None
     ) -> float:
         """Cautious driver: full brake when a moving actor's constant-velocity prediction
-        meets the ego's within 2.5 s, 3 m/s when within 4 s, else cruise at 7 m/s.
+        meets the ego's within 2.5 s, 3 m/s when within 4 s, else cruise at the config's
+        ``expert.cruise`` (7 m/s by default; ``expert.cruise_past`` once past the conflict
+        point).
 
         Args:
             seen: ``None``: privileged — every actor counts, also one behind an occluder;
                 a boolean mask over ``world.actors``: only the actors the cameras showed
-                (the env's ``teacher="seen"``), and within ``APPROACH_DISTANCE`` of the
-                conflict point the cruise is at most ``APPROACH_SPEED``: the driver slows
-                where an actor may come out of the shadow instead of seeing it coming.
+                (the env's ``teacher="seen"``), and within ``expert.approach_distance`` of
+                the conflict point the cruise is at most ``expert.approach_speed``: the
+                driver slows where an actor may come out of the shadow instead of seeing it
+                coming.
         """
         ego, a = world.ego, world.actors
         v = ego.speed
-        cruise = 7.0
+        speeds = self.config["expert"]
+        to_conflict = self.hidden.ego_s_conflict - s_ego
+        cruise = speeds["cruise"] if to_conflict > 0.0 else speeds["cruise_past"]
         moving = a.speed > 0.2
         if seen is not None:
             if seen.shape != (len(a),):
                 raise ValueError(f"seen must be a mask over {len(a)} actors, got {seen.shape}")
             moving = moving & seen
-            if 0.0 < self.hidden.ego_s_conflict - s_ego < APPROACH_DISTANCE:
-                cruise = APPROACH_SPEED
+            if 0.0 < to_conflict < speeds["approach_distance"]:
+                cruise = min(cruise, speeds["approach_speed"])
         if moving.any():
             ts = np.arange(0.0, 4.01, 0.25)
             ego_s = s_ego + v * ts  # (T,)
