@@ -45,19 +45,6 @@ EVAL_CASES = tuple(range(5, N_CASES))
 #: ego — ran ahead of it and crossed in front: holding the throttle at 0 reached the goal
 #: in 15–80 % of the cases of every DOS scenario.)
 COMMITTED_FLOOR = 0.5
-#: the scripted driver's speeds (scenario config ``expert``): it cruises at ``cruise``
-#: [m/s], and at ``cruise_past`` [m/s] once its box centre is past the conflict point (the
-#: crosswalk / junction beside the occluder); seeing only what the cameras show (``seen``
-#: given to ``expert_action``), it keeps to at most ``approach_speed`` [m/s] within
-#: ``approach_distance`` [m] before the conflict point, so that an actor leaving the shadow
-#: is seen in time to stop
-EXPERT_SPEEDS = {
-    "cruise": 7.0,
-    "cruise_past": 7.0,
-    "approach_speed": 5.0,
-    "approach_distance": 40.0,
-}
-
 CaseSpec = int | Literal["train", "eval"]
 
 
@@ -90,7 +77,18 @@ class DOSScenario(Scenario):
     @classmethod
     def default_config(cls) -> dict[str, Any]:
         cfg = super().default_config()
-        cfg.update(time_limit=300, goal_after=15.0, expert=dict(EXPERT_SPEEDS))
+        cfg.update(time_limit=300, goal_after=15.0)
+        # the scripted driver's speeds: it cruises at ``cruise``, and at ``cruise_past`` once
+        # its box centre is past the conflict point (the crosswalk / junction beside the
+        # occluder); seeing only what the cameras show (``expert_action``'s ``seen``), it
+        # keeps to at most ``approach_speed`` within ``approach_distance`` before the conflict
+        # point, so that an actor leaving the shadow is seen in time to stop
+        cfg["expert"] = {
+            "cruise": 7.0,  # [m/s]
+            "cruise_past": 7.0,  # [m/s]
+            "approach_speed": 5.0,  # [m/s]
+            "approach_distance": 40.0,  # [m]
+        }
         cfg["reward"]["idle"] = -0.2
         return cfg
 
