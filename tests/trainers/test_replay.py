@@ -145,3 +145,44 @@ def test_needs_step_count():
     )
     with pytest.raises(KeyError, match="step_count"):
         rb.extend(td)
+
+
+@pytest.mark.parametrize("old,new", [(200, 400), (60, 150), (150, 60), (120, 120)])
+def test_loads_into_another_capacity_keeps_the_newest_entries_and_their_stacks(
+    tmp_path, old, new
+):
+    """A run resumed with another budget: the stored buffer's entries move over oldest first
+    (a wrapped ring unrolled), a smaller one keeps the newest, and every stack rebuilt from
+    the moved entries equals the one collected online (or, where its past was evicted, the
+    entry's own frame, as at an episode start)."""
+    data = _collected(3)  # 120 transitions with n-step targets
+    rb = FrameStackReplay(size=old, batch_size=32, frames=3, cameras=2)
+    for i in range(0, len(data), 20):
+        rb.extend(data[i : i + 20])
+    rb.dumps(tmp_path / "r")
+    back = FrameStackReplay(size=new, batch_size=32, frames=3, cameras=2)
+    back.loads(tmp_path / "r")
+    held = min(len(data), old, new)
+    assert len(back) == held
+    order = back.rb.storage[torch.arange(held)]["extra"].reshape(-1)
+    torch.testing.assert_close(order, data["extra"][-held:].reshape(-1))  # oldest first
+    complete = 0
+    for _ in range(10):
+        s = back.sample()
+        want = data[len(data) - held + s["index"]]
+        ok = (s["pixels"] == want["pixels"]).flatten(1).all(1)
+        own = (s["pixels"] == want["pixels"][:, -2:].repeat(1, 3, 1, 1)).flatten(1).all(1)
+        assert (ok | own).all()
+        complete += int(ok.sum())
+        torch.testing.assert_close(s["next", "reward"], want["next", "reward"])
+    assert complete > 0
+
+
+def test_loads_names_a_damaged_folder(tmp_path):
+    rb = FrameStackReplay(size=10, batch_size=2, frames=3)
+    (tmp_path / "r" / "storage").mkdir(parents=True)
+    (tmp_path / "r" / "storage" / "meta.json").write_text('{"shape": [1')
+    with pytest.raises(ValueError, match=r"replay buffer '.*r' is missing or damaged"):
+        rb.loads(tmp_path / "r")
+    with pytest.raises(ValueError, match="missing or damaged"):
+        rb.loads(tmp_path / "nothing")

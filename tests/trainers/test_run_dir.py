@@ -1,15 +1,27 @@
-"""The run directory: one trainer at a time holds it, and a fresh run never overwrites a
-checkpoint it was not asked to resume."""
+"""The run directory: one trainer at a time holds it, a fresh run never overwrites a
+checkpoint it was not asked to resume, a resumed run keeps its identity, and its files
+survive a kill or a full disk."""
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import subprocess
 import sys
 
 import pytest
+import torch
+import yaml
 
-from aegis.trainers.common import make_run_dir
+from aegis.trainers.common import (
+    CheckpointClock,
+    RunDirError,
+    load_checkpoint,
+    make_run_dir,
+    purge_csv,
+    resumed_config,
+    save_checkpoint,
+)
 from aegis.trainers.config import load_config
 
 
@@ -59,3 +71,82 @@ def test_a_fresh_run_refuses_a_directory_with_a_checkpoint(tmp_path):
         make_run_dir(_cfg(run))
     assert (run / "checkpoint.pt").read_bytes() == b"earlier run"
     assert make_run_dir(_cfg(run), resume=True) == run
+
+
+def _stored(run, **changes) -> None:
+    cfg = _cfg(run)
+    cfg.update(changes)
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+
+
+def test_resume_takes_a_new_budget_and_refuses_another_run(tmp_path):
+    run = tmp_path / "r"
+    _stored(run, total_frames=400)
+    cfg = resumed_config("td3", run, [("total_frames", "800"), ("eval.every_frames", "100")])
+    assert cfg["total_frames"] == 800 and cfg["eval"]["every_frames"] == 100
+    assert cfg["method"] == "aegis"
+    with pytest.raises(RunDirError, match="with method='vanilla': its checkpoint has method='aegis'"):
+        resumed_config("td3", run, [("method", "vanilla")])
+    with pytest.raises(RunDirError, match="as scenario 'dos1': its checkpoint is 'left_turn'"):
+        resumed_config("td3", run, [], scenario="dos1")
+    with pytest.raises(RunDirError, match="network="):
+        resumed_config("td3", run, [("network.hidden", "32")])
+    # a config.yaml cut short by a kill is not a resolved config: refused, not defaulted
+    text = (run / "config.yaml").read_text()
+    (run / "config.yaml").write_text(text[: text.index("optim:")])
+    with pytest.raises(RunDirError, match=r"config.yaml' is incomplete \(no optim"):
+        resumed_config("td3", run, [])
+
+
+def test_purge_csv_keeps_one_row_per_step_up_to_the_checkpoint(tmp_path):
+    f = tmp_path / "train" / "success.csv"
+    f.parent.mkdir()
+    f.write_text("50,0.0\n100,0.5\n150,0.25\n200,1.0\n25")  # the last row cut by a kill
+    (tmp_path / "loss.csv").write_text("50,1.0\n")
+    assert purge_csv(tmp_path, after=100) == 3
+    assert f.read_text() == "50,0.0\n100,0.5\n"
+    assert (tmp_path / "loss.csv").read_text() == "50,1.0\n"
+
+
+class _Dump:
+    def __init__(self, fail: bool) -> None:
+        self.fail = fail
+
+    def dumps(self, path) -> None:
+        path.mkdir()
+        (path / "part").write_bytes(b"x" * 10)
+        if self.fail:
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def test_a_failed_checkpoint_write_leaves_the_previous_one(tmp_path, caplog):
+    assert save_checkpoint(tmp_path, {"frames": 100, "w": torch.ones(2)}, _Dump(False))
+    assert save_checkpoint(tmp_path, {"frames": 200, "w": torch.zeros(2)}, _Dump(True)) is None
+    assert "not written (" in caplog.text and "previous checkpoint is intact" in caplog.text
+    ck = load_checkpoint(tmp_path)
+    assert ck["frames"] == 100 and ck["replay_dir"] == "replay-100"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.pt", "replay-100"]
+    # the same frame count twice (a phase's checkpoint and the cadence's): the folder the
+    # checkpoint on disk refers to is never removed before the new one is in place
+    assert save_checkpoint(tmp_path, {"frames": 100, "w": torch.ones(2)}, _Dump(False))
+    ck = load_checkpoint(tmp_path)
+    assert (tmp_path / ck["replay_dir"]).is_dir() and len(list(tmp_path.glob("replay-*"))) == 1
+    (tmp_path / "checkpoint.pt").write_bytes(b"\x80\x02cut short")
+    with pytest.raises(RunDirError, match=r"checkpoint '.*checkpoint.pt' is damaged"):
+        load_checkpoint(tmp_path)
+
+
+def test_checkpoint_clock_frames_or_minutes(monkeypatch):
+    now = [0.0]
+    monkeypatch.setattr("aegis.trainers.common.time.monotonic", lambda: now[0])
+    c = CheckpointClock(every_frames=500, every_minutes=2.0, frames=700)
+    assert not c.due(999) and c.due(1000)
+    now[0] = 119.0
+    assert not c.due(800)
+    now[0] = 121.0
+    assert c.due(800)  # two minutes since the last one, whatever the frames
+    c.saved(800)
+    assert not c.due(999) and c.due(1000)
+    with pytest.raises(ValueError, match="every_minutes must be > 0"):
+        CheckpointClock(every_frames=10, every_minutes=0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -220,6 +221,60 @@ def test_killed_run_resumes(tmp_path):
     assert done["updates"] > killed["updates"]
     assert int(done["loss"]["guidance.updates"]) == done["updates"] - BC_UPDATES
     assert done["episodes"] >= killed["episodes"]
+    assert_one_row_per_step(run)
+    # continued for longer: the replay sized for 400 frames moves into one for 500
+    r = _run([*args, "--resume", "--total-frames", "500"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "400 entries of a 400-entry buffer loaded into 500 entries" in r.stderr
+    longer = _ckpt(run)
+    assert longer["frames"] == 500 and longer["updates"] > done["updates"]
+    assert yaml.safe_load((run / "config.yaml").read_text())["total_frames"] == 500
+    assert_one_row_per_step(run)
+
+
+def assert_one_row_per_step(run: Path) -> None:
+    """Every csv metric holds each step once (a resumed run's re-logged steps replaced the
+    killed run's rows instead of doubling them)."""
+    files = list((run / "metrics" / "scalars").rglob("*.csv"))
+    assert files
+    for f in files:
+        steps = [int(row.split(",")[0]) for row in f.read_text().split()]
+        assert len(steps) == len(set(steps)), f"{f}: a step twice"
+        assert steps == sorted(steps), f"{f}: steps out of order"
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A tiny finished TD3 run to damage."""
+    run = tmp_path_factory.mktemp("done") / "run"
+    args = [
+        *("aegis.trainers.td3", "--scenario", "left_turn", "--method", "vanilla"),
+        *("--total-frames", "100", "--run-dir", str(run)),
+        *("--collector.init_random_frames=50", "--optim.utd_ratio=0.2"),
+        *("--eval.every_frames=50", "--eval.test_town=false", *TD3_FAST),
+    ]
+    r = _run(args)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return run, args
+
+
+@pytest.mark.parametrize("damaged", ["checkpoint.pt", "best_actor.pt", "replay", "config.yaml"])
+def test_a_damaged_run_file_is_one_line_naming_it(tmp_path, finished_run, damaged):
+    src, args = finished_run
+    run = tmp_path / "run"
+    shutil.copytree(src, run)
+    if damaged == "replay":
+        target = next(run.glob("replay-*")) / "storage" / "meta.json"
+        name = target.parents[1].name
+    else:
+        target, name = run / damaged, damaged
+    target.write_bytes(target.read_bytes()[: len(target.read_bytes()) // 3])
+    args = [a if a != str(src) else str(run) for a in args]
+    r = _run([*args, "--resume", "--total-frames", "150"])
+    assert r.returncode == 2, r.stderr[-3000:]
+    lines = [ln for ln in r.stderr.splitlines() if "ERROR" in ln or "error:" in ln]
+    assert len(lines) == 1 and name in lines[0], r.stderr[-3000:]
+    assert "Traceback" not in r.stderr
 
 
 def test_td3_aegis_with_shipped_attention(tmp_path):

@@ -22,6 +22,21 @@ from aegis.trainers.config import load_config
 
 log = logging.getLogger(__name__)
 
+#: config keys a resumed run must keep: changing one would make another run of the checkpoint
+#: (``network`` and ``env.frames``: another architecture, whose weights do not load)
+RESUME_FIXED = ("algo", "method", "seed", "env.scenario", "env.frames", "network")
+
+
+class RunDirError(RuntimeError):
+    """A run directory's file is missing, damaged, or refuses the requested run; the message
+    is one line naming the file (the CLI prints it and exits with status 2)."""
+
+
+def _get(cfg: dict, dotted: str) -> Any:
+    for part in dotted.split("."):
+        cfg = cfg[part]
+    return cfg
+
 
 def parse_cli(algo: str, argv: list[str] | None, description: str) -> tuple[dict, bool]:
     """``--scenario --method --seed --total-frames --run-dir --resume --config`` and
@@ -65,14 +80,59 @@ def parse_cli(algo: str, argv: list[str] | None, description: str) -> tuple[dict
         scenario = swept[-1]
     if args.resume and args.run_dir is None:
         p.error("--resume needs --run-dir")
-    if args.resume and (Path(args.run_dir) / "config.yaml").exists():
-        cfg = load_config(algo, path=Path(args.run_dir) / "config.yaml", overrides=overrides)
-    else:
-        try:
+    try:
+        if args.resume and (Path(args.run_dir) / "config.yaml").exists():
+            cfg = resumed_config(algo, Path(args.run_dir), overrides, scenario=scenario)
+        else:
             cfg = load_config(algo, scenario=scenario, path=args.config, overrides=overrides)
-        except ValueError as err:
-            p.error(str(err))
+    except (ValueError, RunDirError) as err:
+        p.error(str(err))
     return cfg, args.resume
+
+
+def resumed_config(
+    algo: str, run: Path, overrides: list[tuple[str, str]], *, scenario: str | None = None
+) -> dict[str, Any]:
+    """The run's stored ``config.yaml`` with ``overrides`` applied (a longer or shorter
+    ``total_frames``, a new evaluation cadence …). Refused, with both values named: an
+    override of a :data:`RESUME_FIXED` key, a ``scenario`` other than the stored one, and a
+    stored config that is not a whole resolved config (a truncated file)."""
+    path = run / "config.yaml"
+    stored = load_config(algo, path=path)
+    missing = _missing_keys(stored_raw(path), stored)
+    if missing:
+        raise RunDirError(
+            f"{str(path)!r} is incomplete (no {', '.join(missing[:5])}): truncated? "
+            "it cannot be resumed"
+        )
+    cfg = load_config(algo, path=path, overrides=overrides)
+    if scenario is not None and scenario != stored["env"]["scenario"]:
+        raise RunDirError(
+            f"cannot resume {str(run)!r} as scenario {scenario!r}: its checkpoint is "
+            f"{stored['env']['scenario']!r}"
+        )
+    for key in RESUME_FIXED:
+        if _get(cfg, key) != _get(stored, key):
+            raise RunDirError(
+                f"cannot resume {str(run)!r} with {key}={_get(cfg, key)!r}: its checkpoint "
+                f"has {key}={_get(stored, key)!r}"
+            )
+    return cfg
+
+
+def stored_raw(path: Path) -> dict[str, Any]:
+    return yaml.safe_load(path.read_text()) or {}
+
+
+def _missing_keys(raw: dict, full: dict, prefix: str = "") -> list[str]:
+    """Keys of the resolved config ``full`` that the file's mapping ``raw`` lacks."""
+    out = []
+    for k, v in full.items():
+        if k not in raw:
+            out.append(prefix + k)
+        elif isinstance(v, dict) and isinstance(raw[k], dict) and k != "scenario_config":
+            out.extend(_missing_keys(raw[k], v, f"{prefix}{k}."))
+    return out
 
 
 def git_hash() -> str:
@@ -157,13 +217,71 @@ def atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-class Loggers:
-    """TorchRL loggers (wandb — offline unless the user is logged in — and csv) together."""
+#: metric groups the final phase logs at the run's last frame (``eval/`` there only: the
+#: periodic evaluation skips the last batch, whose evaluation is the final one)
+FINAL_GROUPS = ("eval", "test")
 
-    def __init__(self, cfg: dict[str, Any], run: Path) -> None:
+
+class CheckpointClock:
+    """When the next checkpoint is due: every ``every_frames`` collected frames and every
+    ``every_minutes`` of wall-clock time, whichever comes first.
+
+    Args:
+        every_frames: frame cadence.
+        every_minutes: wall-clock cadence [min]; None = frames only.
+        frames: frames done when the clock starts (a resumed run's).
+    """
+
+    def __init__(
+        self,
+        *,
+        every_frames: int,
+        every_minutes: float | None = 10.0,
+        frames: int = 0,
+    ) -> None:
+        if every_frames <= 0:
+            raise ValueError(f"checkpoint.every_frames must be > 0, got {every_frames!r}")
+        if every_minutes is not None and every_minutes <= 0:
+            raise ValueError(f"checkpoint.every_minutes must be > 0, got {every_minutes!r}")
+        self.every_frames, self.every_s = int(every_frames), every_minutes
+        self.saved(frames)
+
+    def saved(self, frames: int) -> None:
+        """A checkpoint at ``frames`` was just written (or the run starts there)."""
+        self.next_frames = (frames // self.every_frames + 1) * self.every_frames
+        self.t_last = time.monotonic()
+
+    def due(self, frames: int) -> bool:
+        late = self.every_s is not None and time.monotonic() - self.t_last >= 60 * self.every_s
+        return frames >= self.next_frames or late
+
+
+class Loggers:
+    """TorchRL loggers (wandb — offline unless the user is logged in — and csv) together.
+
+    ``resumed_at``: the frame count of the checkpoint a run resumes from. The csv rows a
+    killed run wrote after it are dropped first (they are logged again, with the values
+    the resumed run computes: TensorBoard's ``purge_step``), so every step has one row.
+    wandb keeps its history: its rows after the checkpoint are the killed run's.
+    """
+
+    def __init__(
+        self,
+        cfg: dict[str, Any],
+        run: Path,
+        *,
+        resumed_at: int | None = None,
+        final_again: bool = False,
+    ) -> None:
         self.loggers = []
         lc = cfg["logger"]
         name = run.name
+        scalars = run / "metrics" / "scalars"
+        if resumed_at is not None:
+            purge_csv(scalars, after=resumed_at)
+            if final_again:  # the final evaluation is logged at the last frame: drop its rows
+                for group in FINAL_GROUPS:
+                    purge_csv(scalars / group, after=resumed_at - 1)
         if lc["csv"]:
             self.loggers.append(CSVLogger(exp_name="metrics", log_dir=str(run)))
         if lc["backend"] == "wandb":
@@ -207,6 +325,30 @@ class Loggers:
                     pass
 
 
+def purge_csv(folder: Path, *, after: int) -> int:
+    """Drop the rows of every ``step,value`` csv under ``folder`` whose step is > ``after``,
+    and rows a kill cut short (each file rewritten atomically); returns the rows dropped."""
+
+    def kept(row: str) -> bool:
+        try:
+            step, value = row.split(",")
+            float(value)
+            return int(float(step)) <= after
+        except ValueError:
+            return False
+
+    dropped = 0
+    for f in sorted(Path(folder).rglob("*.csv")):
+        rows = f.read_text().splitlines()
+        keep = [r for r in rows if kept(r)]
+        if len(keep) != len(rows):
+            dropped += len(rows) - len(keep)
+            atomic_write_text(f, "".join(r + "\n" for r in keep))
+    if dropped:
+        log.info("resume: dropped %d csv rows logged after frame %d", dropped, after)
+    return dropped
+
+
 def _wandb_logged_in() -> bool:
     if os.environ.get("WANDB_API_KEY"):
         return True
@@ -244,25 +386,40 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def save_checkpoint(run: Path, state: dict[str, Any], replay=None) -> Path:
+def save_checkpoint(run: Path, state: dict[str, Any], replay=None) -> Path | None:
     """Atomically write ``checkpoint.pt`` (and the replay buffer) into ``run``.
 
     The replay buffer is dumped to a fresh folder that is renamed into place before the
-    checkpoint that refers to it, so a kill at any moment leaves a consistent pair.
+    checkpoint that refers to it, so a kill at any moment leaves a consistent pair. A write
+    that fails (no space left, no permission) removes its partial files, leaves the previous
+    pair as it was, logs so and returns None; training goes on and the next checkpoint
+    tries again.
     """
     ckpt = run / "checkpoint.pt"
-    if replay is not None:
-        tag = f"replay-{int(state['frames'])}"
-        tmp = run / f".{tag}.tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        replay.dumps(tmp)
-        final = run / tag
-        shutil.rmtree(final, ignore_errors=True)
-        os.replace(tmp, final)
-        state = {**state, "replay_dir": tag}
+    tag = f"replay-{int(state['frames'])}" if replay is not None else None
     tmp_ckpt = run / ".checkpoint.pt.tmp"
-    torch.save(state, tmp_ckpt)
-    os.replace(tmp_ckpt, ckpt)
+    try:
+        if replay is not None:
+            tmp = run / f".{tag}.tmp"
+            shutil.rmtree(tmp, ignore_errors=True)
+            replay.dumps(tmp)
+            if (run / tag).exists():  # the previous checkpoint's (same frames): keep it whole
+                tag = f"{tag}-{time.time_ns()}"
+            state = {**state, "replay_dir": tag}
+            os.replace(tmp, run / tag)
+        torch.save(state, tmp_ckpt)
+        os.replace(tmp_ckpt, ckpt)
+    except OSError as err:
+        for junk in (tmp_ckpt, *run.glob(".replay-*.tmp")):
+            shutil.rmtree(junk, ignore_errors=True) if junk.is_dir() else junk.unlink(True)
+        if tag is not None and state.get("replay_dir") == tag:  # ours, not yet referred to
+            shutil.rmtree(run / tag, ignore_errors=True)
+        log.error(
+            "checkpoint at %d frames not written (%s); the previous checkpoint is intact",
+            int(state["frames"]),
+            err,
+        )
+        return None
     for old in run.glob("replay-*"):
         if replay is not None and old.name != state["replay_dir"]:
             shutil.rmtree(old, ignore_errors=True)
@@ -270,14 +427,35 @@ def save_checkpoint(run: Path, state: dict[str, Any], replay=None) -> Path:
 
 
 def load_checkpoint(run: Path) -> dict[str, Any]:
-    """Load ``run/checkpoint.pt`` with ``weights_only=True``; say which file and why on failure."""
+    """Load ``run/checkpoint.pt`` with ``weights_only=True``; a missing or damaged file is a
+    :class:`RunDirError` naming it."""
     path = Path(run) / "checkpoint.pt"
     if not path.exists():
-        raise FileNotFoundError(f"no checkpoint to resume from: {str(path)!r} does not exist")
+        raise RunDirError(f"no checkpoint to resume from: {str(path)!r} does not exist")
     try:
         return torch.load(path, weights_only=True, map_location="cpu")
     except Exception as err:
-        raise RuntimeError(f"checkpoint {str(path)!r} is corrupt or incompatible: {err}") from err
+        raise RunDirError(f"checkpoint {str(path)!r} is damaged or incompatible: {err}") from err
+
+
+def resume_checkpoint(run: Path, resume: bool) -> dict[str, Any] | None:
+    """The checkpoint ``--resume`` continues from; None for a fresh run — also when
+    ``run`` holds no checkpoint yet (killed before its first one), which is logged."""
+    if not resume:
+        return None
+    if not (Path(run) / "checkpoint.pt").exists():
+        log.warning("--resume: %s holds no checkpoint yet; starting the run from frame 0", run)
+        return None
+    return load_checkpoint(run)
+
+
+def restored(what: str, load, *args) -> None:
+    """Call ``load(*args)`` (a module's ``load_state_dict``, a buffer's ``loads``) and turn a
+    failure into a :class:`RunDirError` naming ``what``."""
+    try:
+        load(*args)
+    except Exception as err:
+        raise RunDirError(f"cannot restore {what} from the checkpoint: {err}") from err
 
 
 def _plain(x: Any) -> Any:
@@ -292,7 +470,11 @@ def run_main(algo: str, train, argv: list[str] | None, description: str) -> int:
     """Shared ``main``: CLI → ``train(cfg, resume=…)`` → ``summary.yaml`` in the run dir."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     cfg, resume = parse_cli(algo, argv, description)
-    summary = train(cfg, resume=resume)
+    try:
+        summary = train(cfg, resume=resume)
+    except RunDirError as err:
+        log.error("%s", err)
+        return 2
     log.info("done: %s", {k: v for k, v in summary.items() if k != "timers"})
     atomic_write_text(
         Path(summary["run_dir"]) / "summary.yaml", yaml.safe_dump(_plain(summary), sort_keys=False)

@@ -40,7 +40,9 @@ _COMMON: dict[str, Any] = {
     # test town (test_episodes seeds; DOS: the 20 evaluation cases)
     "eval": {"every_frames": 10_000, "episodes": 5, "test_town": True, "test_episodes": 10},
     "logger": {"backend": "wandb", "project": "aegis", "mode": "auto", "csv": True},
-    "checkpoint": {"every_frames": 5_000, "replay": True},
+    # a checkpoint every every_frames frames or every_minutes of wall-clock, whichever comes
+    # first (TD3 also after its warm-up and its clone; PPO after every batch)
+    "checkpoint": {"every_frames": 5_000, "every_minutes": 10.0, "replay": True},
 }
 
 TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {

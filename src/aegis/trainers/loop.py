@@ -17,6 +17,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from aegis.envs.transforms import AttentionMapTransform, RandomAttention
 from aegis.eval.rollouts import episode_metrics, episode_steps, evaluate_policy
 from aegis.eval.run import report, write
+from aegis.trainers.common import Loggers, RunDirError
 from aegis.trainers.factories import machine_grid
 
 log = logging.getLogger(__name__)
@@ -151,6 +152,20 @@ def final_summary(env, actor, loggers, cfg: dict[str, Any], progress, *, att) ->
     return out
 
 
+def final_again(env, actor, cfg: dict[str, Any], progress, *, att) -> dict[str, Any]:
+    """:func:`final_summary` of a run resumed with nothing left to collect (killed in or
+    after its final evaluation, or resumed with a budget it has already done): the final
+    phase's earlier csv rows are dropped and it runs again."""
+    log.info("resume: %d frames done; running the final evaluation again", progress.frames)
+    loggers = Loggers(cfg, progress.best.path.parent, resumed_at=progress.frames, final_again=True)
+    try:
+        return final_summary(env, actor, loggers, cfg, progress, att=att)
+    finally:
+        loggers.close()
+        if not env.is_closed:
+            env.close()
+
+
 class BestActor:
     """The actor weights of the best periodic train-town evaluation (by success rate; the
     later of equal ones), kept in ``best_actor.pt`` in the run directory (atomic write). The
@@ -173,17 +188,29 @@ class BestActor:
         return {"success": self.success, "frames": self.frames}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what was kept; the kept weights must still load (a damaged
+        ``best_actor.pt`` is a :class:`RunDirError` naming it, not a silent overwrite)."""
         self.success, self.frames = state["success"], state["frames"]
+        if self.frames is not None:
+            self._load()
+
+    def _load(self) -> dict[str, Any]:
+        if not self.path.exists():
+            raise RunDirError(f"{str(self.path)!r} is missing: the checkpoint kept an actor there")
+        try:
+            return torch.load(self.path, weights_only=True, map_location="cpu")
+        except Exception as err:
+            raise RunDirError(f"{str(self.path)!r} is damaged or incompatible: {err}") from err
 
     def restore(self, actor: torch.nn.Module) -> bool:
         """Load the kept weights into ``actor``; False if none were kept."""
         if not self.path.exists():
             return False
+        state = self._load()
         try:
-            state = torch.load(self.path, weights_only=True, map_location="cpu")
-        except Exception as err:
-            raise RuntimeError(f"{str(self.path)!r} is corrupt or incompatible: {err}") from err
-        actor.load_state_dict(state["actor"])
+            actor.load_state_dict(state["actor"])
+        except (KeyError, RuntimeError) as err:
+            raise RunDirError(f"{str(self.path)!r} does not fit this actor: {err}") from err
         return True
 
 

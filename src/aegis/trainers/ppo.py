@@ -23,8 +23,9 @@ from tqdm import tqdm
 from aegis.models.policy import PPOPolicyHead
 from aegis.trainers.common import (
     Loggers,
-    load_checkpoint,
     make_run_dir,
+    restored,
+    resume_checkpoint,
     run_main,
     save_checkpoint,
     seed_everything,
@@ -43,6 +44,7 @@ from aegis.trainers.loop import (
     action_metrics,
     add_attention,
     batch_metrics,
+    final_again,
     final_summary,
     show_progress,
     switch_off_targets,
@@ -151,11 +153,11 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     o = cfg["optim"]
     opt = torch.optim.Adam(loss.parameters(), lr=o["lr"])
     p = Progress(run, env, eval_every=cfg["eval"]["every_frames"])
-    if resume:
-        ck = load_checkpoint(run)
-        loss.load_state_dict(ck["loss"])
-        opt.load_state_dict(ck["opt"])
-        p.load_state_dict(ck)
+    ck = resume_checkpoint(run, resume)
+    if ck is not None:
+        restored("the loss", loss.load_state_dict, ck["loss"])
+        restored("the optimiser", opt.load_state_dict, ck["opt"])
+        restored("the run's progress", p.load_state_dict, ck)
     warm = make_ppo_warmup(cfg)  # the scripted driver drives the first batches
     if warm is not None:
         warm.step(p.frames)
@@ -164,13 +166,13 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     demos = None
     if cfg["loss"]["demo_replay"] > 0:
         demos = make_demo_buffer(cfg)
-        if resume and "replay_dir" in ck:
-            demos.loads(run / ck["replay_dir"])
+        if ck is not None and "replay_dir" in ck:
+            where = f"the demonstrations {ck['replay_dir']!r}"
+            restored(where, demos.loads, run / ck["replay_dir"])
     fpb = cfg["collector"]["frames_per_batch"]
     remaining = p.remaining(cfg["total_frames"], fpb)
-    if remaining == 0:
-        env.close()
-        return {"run_dir": str(run), "frames": p.frames, "updates": p.updates}
+    if remaining == 0:  # killed in (or after) the final evaluation: redo it
+        return {"run_dir": str(run), **final_again(env, actor, cfg, p, att=att)}
     collector = Collector(
         env,
         actor if warm is None else TensorDictSequential(actor, warm),
@@ -178,7 +180,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         total_frames=remaining,
         auto_register_policy_transforms=True,
     )
-    loggers = Loggers(cfg, run)
+    loggers = Loggers(cfg, run, resumed_at=None if ck is None else p.frames)
     bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
     try:
         for batch in collector:
@@ -228,8 +230,9 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             metrics.update(batch_metrics(p.stats, updates=p.updates, timers=p.timers, att=att))
             metrics.update(action_metrics(batch))
             metrics.update(value_metrics(batch))
-            # --- evaluate (train town, own episodes) and checkpoint (every batch: minutes)
-            if p.eval_due():
+            # --- evaluate (train town, own episodes; the last batch's is the final one) and
+            # checkpoint (every batch: minutes)
+            if p.eval_due() and p.frames < cfg["total_frames"]:
                 metrics.update(p.evaluate(env, actor, cfg, att, collector))
             loggers.log(metrics, step=p.frames)
             save_checkpoint(

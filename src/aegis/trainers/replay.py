@@ -23,11 +23,15 @@ and every stored key costs a gather per sample.
 
 from __future__ import annotations
 
+import json
+import logging
 from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+log = logging.getLogger(__name__)
 
 
 class FrameStackReplay:
@@ -58,7 +62,7 @@ class FrameStackReplay:
     ) -> None:
         if frames < 1 or cameras < 1:
             raise ValueError(f"frames and cameras must be >= 1, got {frames!r}, {cameras!r}")
-        self.rb = TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)
+        self.rb = _buffer(size, batch_size)
         self.frames, self.cameras, self.key = int(frames), int(cameras), pixels_key
         self.keep = None if keep is None else (*keep, "step_count", "steps_to_next_obs")
         self.with_next = bool(with_next)
@@ -116,7 +120,9 @@ class FrameStackReplay:
         clamped to its first decision; ``(B, len(off), cameras, H, W)``."""
         storage = self.rb.storage
         off = torch.maximum(off, -step[:, None])  # not before the episode's start
-        j = (idx[:, None] + off) % storage.max_size
+        # modulo the filled length: a buffer that is not full holds nothing past it (and one
+        # loaded from a larger one may start mid-episode, its first entries' past is gone)
+        j = (idx[:, None] + off) % len(storage)
         got = storage[j.reshape(-1)].reshape(j.shape)
         ok = got.get("step_count").reshape(j.shape) == step[:, None] + off
         frames = got.get("frame")
@@ -127,4 +133,37 @@ class FrameStackReplay:
         self.rb.dumps(path)
 
     def loads(self, path: str | Path) -> None:
-        self.rb.loads(path)
+        """Load a :meth:`dumps` folder. A folder written by a buffer of another capacity (a
+        run resumed with another ``total_frames``) is loaded into a buffer of its own
+        capacity and its entries copied over oldest first, so the neighbours a frame stack
+        is rebuilt from stay neighbours; a smaller buffer keeps the newest entries. A
+        missing or damaged folder raises ``ValueError`` naming it."""
+        path = Path(path)
+        try:
+            meta = json.loads((path / "storage" / "meta.json").read_text())
+            capacity = int(meta["shape"][0])
+        except (OSError, ValueError, KeyError, IndexError, TypeError) as err:
+            raise ValueError(f"replay buffer {str(path)!r} is missing or damaged: {err}") from err
+        own = self.rb.storage.max_size
+        src = self.rb if capacity == own else _buffer(capacity, self.batch_size)
+        try:
+            src.loads(path)
+        except Exception as err:
+            raise ValueError(f"replay buffer {str(path)!r} is damaged: {err}") from err
+        if src is self.rb:
+            return
+        n, cursor = len(src), int(src._writer._cursor)
+        order = torch.arange(n) if n < capacity else torch.arange(cursor, cursor + n) % n
+        order = order[-own:]  # the newest entries when the new buffer is smaller
+        self.rb.extend(src.storage[order].exclude("index"))
+        log.info(
+            "replay buffer %s: %d entries of a %d-entry buffer loaded into %d entries",
+            path.name,
+            n,
+            capacity,
+            own,
+        )
+
+
+def _buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)

@@ -20,9 +20,11 @@ from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
 from aegis.trainers.common import (
+    CheckpointClock,
     Loggers,
-    load_checkpoint,
     make_run_dir,
+    restored,
+    resume_checkpoint,
     run_main,
     save_checkpoint,
     seed_everything,
@@ -40,6 +42,7 @@ from aegis.trainers.loop import (
     action_metrics,
     add_attention,
     batch_metrics,
+    final_again,
     final_summary,
     show_progress,
     switch_off_targets,
@@ -209,18 +212,17 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     )
     p = Progress(run, env, eval_every=cfg["eval"]["every_frames"])
     bc_done = not pretrain
-    if resume:
-        ck = load_checkpoint(run)
-        learner.load_state_dict(ck)
-        explore.load_state_dict(ck["explore"])
+    ck = resume_checkpoint(run, resume)
+    if ck is not None:
+        restored("the learner", learner.load_state_dict, ck)
+        restored("the exploration state", explore.load_state_dict, ck["explore"])
         if "replay_dir" in ck:
-            rb.loads(run / ck["replay_dir"])
-        p.load_state_dict(ck)
+            restored(f"the replay buffer {ck['replay_dir']!r}", rb.loads, run / ck["replay_dir"])
+        restored("the run's progress", p.load_state_dict, ck)
         bc_done = ck.get("bc_done", bc_done)
     remaining = p.remaining(cfg["total_frames"], col["frames_per_batch"])
-    if remaining == 0:
-        env.close()
-        return {"run_dir": str(run), "frames": p.frames, "updates": p.updates}
+    if remaining == 0:  # killed in (or after) the final evaluation: redo it
+        return {"run_dir": str(run), **final_again(env, actor, cfg, p, att=att)}
     collector = Collector(
         env,
         explore,
@@ -232,14 +234,17 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         else max(col["init_random_frames"] - p.frames, 0),
         auto_register_policy_transforms=True,
     )
-    loggers = Loggers(cfg, run)
-    ck_every = cfg["checkpoint"]["every_frames"]
-    next_ckpt = (p.frames // ck_every + 1) * ck_every
+    loggers = Loggers(cfg, run, resumed_at=None if ck is None else p.frames)
+    ckc = cfg["checkpoint"]
+    clock = CheckpointClock(
+        every_frames=ckc["every_frames"], every_minutes=ckc["every_minutes"], frames=p.frames
+    )
 
     def checkpoint() -> None:
         state = {**learner.state_dict(), **p.state_dict()}
         state.update(explore=explore.state_dict(), bc_done=bc_done)
-        save_checkpoint(run, state, rb if cfg["checkpoint"]["replay"] else None)
+        save_checkpoint(run, state, rb if ckc["replay"] else None)
+        clock.saved(p.frames)
 
     bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
     try:
@@ -256,11 +261,15 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             # --- update (behaviour cloning first, once, for the bc baseline)
             metrics: dict[str, float] = {}
             t0 = time.perf_counter()
+            warm_done = p.frames >= col["init_random_frames"] > p.frames - n
+            if warm_done and col["init_random_frames"] > 0:
+                checkpoint()  # the warm-up's frames are safe before the first update
             if p.frames >= col["init_random_frames"] and len(rb) >= rb.batch_size:
                 if not bc_done:
                     p.updates, m = clone_then_fit_critic(learner, rb, cfg["bc"], p.updates)
                     metrics.update(m)
                     bc_done = True
+                    checkpoint()  # the clone is minutes of work
                 n_up = max(1, int(n * o["utd_ratio"]))
                 p.updates, m = learner.update(rb, n_up, updates=p.updates)
                 metrics.update(m)
@@ -270,13 +279,13 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             metrics.update(action_metrics(batch))
             metrics["train/sigma"] = float(explore[1].sigma)
             metrics["train/lr_actor"] = learner.sch_a.get_last_lr()[0]
-            # --- evaluate (train town, own episodes) and checkpoint
-            if p.eval_due():
+            # --- evaluate (train town, own episodes; the last batch's is the final one)
+            # and checkpoint (a frame and a wall-clock cadence)
+            if p.eval_due() and p.frames < cfg["total_frames"]:
                 metrics.update(p.evaluate(env, actor, cfg, att, collector))
             loggers.log(metrics, step=p.frames)
-            if p.frames >= next_ckpt:
+            if clock.due(p.frames):
                 checkpoint()
-                next_ckpt += ck_every
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
         checkpoint()
