@@ -148,9 +148,7 @@ def test_needs_step_count():
 
 
 @pytest.mark.parametrize("old,new", [(200, 400), (60, 150), (150, 60), (120, 120)])
-def test_loads_into_another_capacity_keeps_the_newest_entries_and_their_stacks(
-    tmp_path, old, new
-):
+def test_loads_into_another_capacity_keeps_the_newest_entries_and_their_stacks(tmp_path, old, new):
     """A run resumed with another budget: the stored buffer's entries move over oldest first
     (a wrapped ring unrolled), a smaller one keeps the newest, and every stack rebuilt from
     the moved entries equals the one collected online (or, where its past was evicted, the

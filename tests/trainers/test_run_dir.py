@@ -86,7 +86,9 @@ def test_resume_takes_a_new_budget_and_refuses_another_run(tmp_path):
     cfg = resumed_config("td3", run, [("total_frames", "800"), ("eval.every_frames", "100")])
     assert cfg["total_frames"] == 800 and cfg["eval"]["every_frames"] == 100
     assert cfg["method"] == "aegis"
-    with pytest.raises(RunDirError, match="with method='vanilla': its checkpoint has method='aegis'"):
+    with pytest.raises(
+        RunDirError, match="with method='vanilla': its checkpoint has method='aegis'"
+    ):
         resumed_config("td3", run, [("method", "vanilla")])
     with pytest.raises(RunDirError, match="as scenario 'dos1': its checkpoint is 'left_turn'"):
         resumed_config("td3", run, [], scenario="dos1")
