@@ -337,12 +337,12 @@ def test_seen_actors_needs_instance_images(core_factory):
 
 
 def test_the_dos2_recipe_teacher_leaves_margin_to_the_time_limit(core_factory):
-    """The DOS2 YAML's teacher cruises at 12 m/s once past the crosswalk
+    """The DOS2 imitation YAML's teacher cruises at 12 m/s once past the crosswalk
     (``expert.cruise_past``) instead of 7: on train cases 0 and 1 it reaches the goal with
     ≥ 4 s of the 30 s limit to spare, where the default needs more than 28 s."""
     from aegis.trainers.config import load_config
 
-    shipped = load_config("ppo", scenario="dos2")["env"]["scenario_config"]
+    shipped = load_config("ppo", scenario="dos2", recipe="imitation")["env"]["scenario_config"]
     times = {}
     for label, config in (("default", None), ("shipped", shipped)):
         core = core_factory(

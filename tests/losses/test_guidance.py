@@ -120,7 +120,14 @@ def test_ttc_mse_by_hand_and_zero_weight():
 
 CFG = {
     "env": {"scenario": "left_turn", "frames": 3, "town": "train", "case": None},
-    "network": {"channels": [6, 16], "d": 12, "hidden": 64},
+    "network": {
+        "channels": [6, 16],
+        "d": 12,
+        "hidden": 64,
+        "critic": "pixels",
+        "shared_critic_encoder": False,
+    },
+    "collector": {"warmup": "random", "init_random_frames": 0},
     "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 100},
     "method": "aegis",
     "loss": {

@@ -149,6 +149,9 @@ def _fake_results(ctx: Context) -> None:
             ("eval", "return", rng.normal(0, 50, 3)),
             ("eval", "success", rng.random(3)),
             ("train", "episodes", [10, 20, 30]),
+            ("train", "return", rng.normal(0, 50, 3)),
+            ("train", "travelled", rng.random(3) * 40),
+            ("train", "success", rng.random(3)),
         ):
             (sc / group).mkdir(parents=True, exist_ok=True)
             (sc / group / f"{name}.csv").write_text(
@@ -229,3 +232,30 @@ def test_smoke_budget_end_to_end(tmp_path):
         assert list(out.glob(f"{name}*")), name
     assert (out / "attention_video_left_turn.mp4").stat().st_size > 0
     _check_in_chromium(out / "report.html")
+
+
+def _curve_run(root: Path, name: str, returns: list[float]) -> Path:
+    """A run whose running training return after 10, 20, … episodes is ``returns``."""
+    sc = root / name / "metrics" / "scalars" / "train"
+    sc.mkdir(parents=True)
+    steps = [50 * (i + 1) for i in range(len(returns))]
+    (sc / "episodes.csv").write_text("".join(f"{s},{10 * (i + 1)}\n" for i, s in enumerate(steps)))
+    for metric, vals in (("return", returns), ("travelled", returns), ("success", returns)):
+        (sc / f"{metric}.csv").write_text("".join(f"{s},{v}\n" for s, v in zip(steps, vals)))
+    return root / name
+
+
+def test_speedup_is_vanillas_episodes_to_its_best_over_aegis_episodes_to_it(tmp_path):
+    from aegis.reproduce.curves import speedup
+
+    ramp = [-100.0 + 20 * i for i in range(11)]  # 100 at 110 episodes
+    vanilla = [_curve_run(tmp_path, f"v{s}", [min(r, 60.0 + s) for r in ramp]) for s in range(3)]
+    aegis = [_curve_run(tmp_path, f"a{s}", [min(r + 40, 90.0) for r in ramp]) for s in range(3)]
+    sp = speedup(aegis, vanilla, boot=200)
+    # Vanilla's seed mean reaches its best, 61, at episode 100; AEGIS (ramp + 40) at 80
+    assert sp["best"] == pytest.approx(61.0)
+    assert sp["episodes_vanilla"] == 100 and sp["episodes_aegis"] == 80
+    assert sp["ratio"] == pytest.approx(100 / 80)
+    assert sp["low"] <= sp["ratio"] <= sp["high"]
+    slow = [_curve_run(tmp_path, f"s{s}", [r - 300 for r in ramp]) for s in range(3)]
+    assert speedup(slow, vanilla, boot=50)["ratio"] == 0.0  # AEGIS never reaches it

@@ -9,36 +9,66 @@ import pytest
 import yaml
 from torchrl.data import Bounded
 
-from aegis.trainers.config import CONFIG_DIR, apply_override, load_config
+from aegis.trainers.config import (
+    CONFIG_DIR,
+    apply_override,
+    config_path,
+    load_config,
+    scripted_reads,
+)
 from aegis.trainers.factories import (
+    expert_labels,
     make_ppo_loss,
     make_ppo_modules,
     make_td3_loss,
     make_td3_modules,
 )
 
-CONFIGS = sorted(CONFIG_DIR.glob("*.yaml"))
+CONFIGS = sorted([*CONFIG_DIR.glob("*.yaml"), *(CONFIG_DIR / "imitation").glob("*.yaml")])
 SWEEPS = sorted((CONFIG_DIR / "sweeps").glob("*.yaml"))
 SPEC = Bounded(-1.0, 1.0, (1,))
+SHIPPED = [
+    ("td3", "left_turn"),
+    ("td3", "car_following"),
+    *(("ppo", f"dos{i}") for i in range(1, 5)),
+]
 
 
 def test_configs_exist():
-    names = {p.stem for p in CONFIGS}
-    assert {
-        "td3_left_turn",
-        "td3_car_following",
-        "ppo_dos1",
-        "ppo_dos2",
-        "ppo_dos3",
-        "ppo_dos4",
-    } <= names
+    for algo, scenario in SHIPPED:
+        for recipe in ("reward", "imitation"):
+            assert config_path(algo, scenario, recipe).exists(), (algo, scenario, recipe)
     assert len(SWEEPS) >= 3
+
+
+@pytest.mark.parametrize("algo,scenario", SHIPPED)
+def test_the_default_recipe_reads_no_scripted_driver(algo, scenario):
+    """What ``python -m aegis.trainers.<algo> --scenario <scenario>`` runs learns from the
+    reward alone, for every method but the BC baseline: no scripted warm-up, no clone, no
+    demonstration labels — and the env is not even asked for the scripted driver's action."""
+    for method in ("aegis", "vanilla", "cam", "random"):
+        cfg = load_config(algo, scenario=scenario, overrides=[("method", method)])
+        assert cfg["recipe"] == "reward" and scripted_reads(cfg) == [], method
+        assert not expert_labels(cfg), method
+    imitation = load_config(algo, scenario=scenario, recipe="imitation")
+    assert imitation["recipe"] == "imitation" and scripted_reads(imitation)
+    with pytest.raises(ValueError, match=r"loss\.demo_bc=0\.4 read the scripted driver"):
+        load_config(algo, scenario=scenario, overrides=[("loss.demo_bc", "0.4")])
+
+
+def test_bc_is_the_cloned_baseline_in_either_recipe():
+    cfg = load_config("td3", scenario="left_turn", overrides=[("method", "bc")])
+    assert cfg["bc"]["pretrain"] and cfg["collector"]["warmup"] == "expert"
+    assert cfg["loss"]["demo_bc"] == 0.0  # cloned, then TD3 from the reward
+    with pytest.raises(ValueError, match="unknown recipe 'dagger'"):
+        load_config("td3", scenario="left_turn", recipe="dagger")
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_config_instantiates(path: Path):
     algo = path.stem.split("_", 1)[0]
     cfg = load_config(algo, path=path)
+    assert cfg["recipe"] == ("imitation" if path.parent.name == "imitation" else "reward")
     assert cfg["env"]["scenario"] in path.stem
     if algo == "td3":
         actor, critic, _explore = make_td3_modules(cfg, SPEC)
@@ -75,14 +105,16 @@ def test_overrides_are_typed_and_validated():
         load_config("td3", overrides=[("method", "magic")])
     with pytest.raises(ValueError, match="scale_schedule"):
         load_config("ppo", overrides=[("network.scale_schedule", "[0.5]")])
-    warm = [("collector.init_random_frames", "2048")]
+    warm = [("recipe", "imitation"), ("collector.init_random_frames", "2048")]
     with pytest.raises(ValueError, match="demo_replay > 0"):
         load_config("ppo", overrides=warm)
     with pytest.raises(ValueError, match="multiple of frames_per_batch"):
-        load_config("ppo", overrides=[("collector.init_random_frames", "100")])
+        load_config("ppo", overrides=[*warm[:1], ("collector.init_random_frames", "100")])
     with pytest.raises(ValueError, match="scripted driver's"):
         load_config("ppo", overrides=[*warm, ("collector.warmup", "random")])
     load_config("ppo", overrides=[*warm, ("loss.demo_replay", "4096")])
+    with pytest.raises(ValueError, match="recipe 'reward' learns from the reward alone"):
+        load_config("ppo", overrides=[*warm[1:], ("loss.demo_replay", "4096")])
     with pytest.raises(ValueError, match="target_kl"):
         load_config("ppo", overrides=[("optim.target_kl", "0")])
     assert load_config("ppo", overrides=[("optim.target_kl", "0.02")])["optim"]["target_kl"] == 0.02
@@ -128,7 +160,7 @@ def test_sweep_runs_resolve_like_the_cli(path: Path):
         cli, _ = parse_cli(algo, ["--scenario", scenario, *rest], "test")
         assert swept == cli, args
         # and the scenario's YAML was read: each value it sets that the sweep does not
-        yml = CONFIG_DIR / f"{algo}_{scenario}.yaml"
+        yml = config_path(algo, scenario, swept["recipe"])
         if yml.exists():
             swept_keys = {a[2:].split("=", 1)[0] for a in args}
             if swept["method"] == "vanilla":
@@ -206,7 +238,8 @@ def test_cam_resolves_and_an_unknown_method_is_refused_with_one_line(capsys):
 
 
 def test_ppo_policy_and_value_share_one_trunk():
-    cfg = load_config("ppo", scenario="dos1")
+    cfg = load_config("ppo", scenario="dos1", recipe="imitation")
+    assert cfg["network"]["critic"] == "pixels"
     actor, critic = make_ppo_modules(cfg, SPEC)
     assert actor.module[0] is critic.module[0]  # the same TensorDictModule (the trunk)
     loss = make_ppo_loss(cfg, actor, critic)
@@ -217,8 +250,27 @@ def test_ppo_policy_and_value_share_one_trunk():
 
 
 def test_class_encoding_groups_builds_a_one_hot_encoder_and_an_unknown_one_is_refused():
-    cfg = load_config("ppo", scenario="dos1", overrides=[("network.class_encoding", "groups")])
+    cfg = load_config(
+        "ppo", scenario="dos1", recipe="imitation", overrides=[("network.class_encoding", "groups")]
+    )
     actor, _ = make_ppo_modules(cfg, SPEC)
     assert actor.module[0].module.encoder.class_table.shape[1] == 5
     with pytest.raises(ValueError, match=r"class_encoding must be one of \('id', 'groups'\)"):
         load_config("ppo", scenario="dos1", overrides=[("network.class_encoding", "onehot")])
+
+
+def test_a_state_critic_reads_state_and_the_policy_pixels():
+    """network.critic: state — an asymmetric actor-critic: the critic (TD3) or value (PPO)
+    reads the privileged low-dimensional state, the policy only the camera frames."""
+    from aegis.envs.core import STATE_SIZE
+
+    cfg = load_config("td3", scenario="left_turn", overrides=[("network.critic", "state")])
+    actor, critic, _ = make_td3_modules(cfg, SPEC)
+    assert actor.in_keys == ["pixels"] and critic.in_keys == ["state", "action"]
+    assert critic.module.heads[0][0].in_features == STATE_SIZE + 1
+    cfg = load_config("ppo", scenario="dos1", overrides=[("network.critic", "state")])
+    actor, value = make_ppo_modules(cfg, SPEC)
+    assert "state" not in actor.in_keys and "pixels" in actor.in_keys
+    assert value.in_keys == ["state"]
+    with pytest.raises(ValueError, match="network.critic must be one of"):
+        load_config("td3", overrides=[("network.critic", "lidar")])

@@ -46,14 +46,19 @@ def _ckpt(run: Path) -> dict:
     return torch.load(run / "checkpoint.pt", weights_only=True)
 
 
-@pytest.mark.parametrize("method", ["random", "bc", "cam"])
-def test_td3_entry_point(tmp_path, method):
+@pytest.mark.parametrize(
+    "method,recipe", [("random", "reward"), ("bc", "reward"), ("cam", "imitation")]
+)
+def test_td3_entry_point(tmp_path, method, recipe):
     run = tmp_path / "td3"
+    cloned = method == "bc" or recipe == "imitation"
     r = _run(
         [
             "aegis.trainers.td3",
             "--scenario",
             "left_turn",
+            "--recipe",
+            recipe,
             "--method",
             method,
             "--total-frames",
@@ -69,16 +74,18 @@ def test_td3_entry_point(tmp_path, method):
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
     assert ck["frames"] == 200 and ck["updates"] > 0
-    # the actor was fitted to the scripted driver before TD3 started (every method), and
-    # the guidance window counts actor updates only (not the critic-only ones after cloning)
+    # the imitation recipe and the bc baseline fit the actor to the scripted driver before
+    # TD3 starts; the reward recipe does not. The guidance window counts actor updates only
+    # (not the critic-only ones after cloning)
     assert ck["bc_done"]
-    assert (run / "metrics" / "scalars" / "losses" / "bc_mse.csv").exists()
+    assert (run / "metrics" / "scalars" / "losses" / "bc_mse.csv").exists() == cloned
     assert (run / "metrics" / "scalars" / "losses" / "q_action_spread.csv").exists()
     if method == "random":
-        assert int(ck["loss"]["guidance.updates"]) == ck["updates"] - BC_UPDATES
+        assert int(ck["loss"]["guidance.updates"]) == ck["updates"]
         assert (run / "metrics" / "scalars" / "losses" / "loss_demo.csv").exists()
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     assert cfg["method"] == method and cfg["env"]["scenario"] == "left_turn"
+    assert cfg["recipe"] == recipe
     assert (run / "git.txt").read_text().strip()
     assert list(run.glob("replay-*"))
     summary = yaml.safe_load((run / "summary.yaml").read_text())
@@ -121,6 +128,8 @@ def test_ppo_entry_point(tmp_path):
             "aegis.trainers.ppo",
             "--scenario",
             "dos1",
+            "--recipe",
+            "imitation",
             "--method",
             "random",
             "--total-frames",
@@ -166,6 +175,25 @@ def test_ppo_entry_point(tmp_path):
     sampled = json.loads((run / "eval" / "train-sampled.json").read_text())
     assert sampled["policy"] == "sampled" and len(sampled["episodes"]) == 1
     assert "sampled policy" in (run / "eval" / "train-sampled.md").read_text()
+
+
+def test_ppo_reward_recipe_entry_point(tmp_path):
+    """The shipped DOS recipe: PPO from the reward alone, its value on the privileged state."""
+    run = tmp_path / "ppo"
+    r = _run(
+        [
+            *("aegis.trainers.ppo", "--scenario", "dos2", "--method", "vanilla"),
+            *("--total-frames", "128", "--run-dir", str(run)),
+            *("--collector.frames_per_batch=64", "--optim.epochs=1", "--optim.minibatch=32"),
+            *("--eval.every_frames=1000", "--eval.test_town=false", *FAST),
+        ]
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    ck = _ckpt(run)
+    assert ck["frames"] == 128 and ck["updates"] == 4  # two batches of two minibatches
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["recipe"] == "reward" and cfg["network"]["critic"] == "state"
+    assert not (run / "metrics" / "scalars" / "losses" / "bc_mse.csv").exists()
 
 
 def test_unknown_scenario_exits_with_valid_list():
@@ -219,7 +247,7 @@ def test_killed_run_resumes(tmp_path):
     done = _ckpt(run)
     assert done["frames"] == 400
     assert done["updates"] > killed["updates"]
-    assert int(done["loss"]["guidance.updates"]) == done["updates"] - BC_UPDATES
+    assert int(done["loss"]["guidance.updates"]) == done["updates"]  # reward recipe: no clone
     assert done["episodes"] >= killed["episodes"]
     assert_one_row_per_step(run)
     # continued for longer: the replay sized for 400 frames moves into one for 500
@@ -306,6 +334,6 @@ def test_td3_aegis_with_shipped_attention(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-3000:]
     ck = _ckpt(run)
-    assert int(ck["loss"]["guidance.updates"]) == ck["updates"] - BC_UPDATES >= 10
+    assert int(ck["loss"]["guidance.updates"]) == ck["updates"] >= 10
     assert (run / "metrics" / "scalars" / "losses" / "action_saturated.csv").exists()
     assert "attention targets switched off" in r.stderr

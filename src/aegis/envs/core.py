@@ -30,6 +30,11 @@ POLICY_SIZE = (45, 80)  # (H, W) [px]
 ATTENTION_SIZE = (72, 128)  # (H, W) [px]
 #: observations an actor counts as seen after its last visible pixel (the policy's 3-frame stack)
 SEEN_MEMORY = 3
+#: the privileged low-dimensional state (:meth:`DrivingCore.state`): the nearest actors it
+#: lists, their range [m], and the scales of its positions [m] and speeds [m/s]
+STATE_ACTORS, STATE_RANGE, STATE_POS_SCALE, STATE_SPEED_SCALE = 8, 60.0, 30.0, 10.0
+#: ego values (speed, progress, time left, TTC, path gap) + 6 per listed actor
+STATE_SIZE = 5 + 6 * STATE_ACTORS
 
 
 def gap_reward(t_gap: float) -> float:
@@ -139,6 +144,8 @@ class DrivingCore:
         self.steps = 0
         self._odo0 = 0.0
         self._s_ego = 0.0
+        self._s0 = 0.0
+        self._person = np.isin(np.arange(C.NUM_CLASSES), C.CLASS_GROUPS["person"])
         #: index in ``world.actors`` of the nearest actor in the ego's path (or None)
         self.lead_index: int | None = None
 
@@ -154,6 +161,7 @@ class DrivingCore:
         self._seen.clear()
         self._read_world()
         self._odo0 = self._travelled
+        self._s0 = self._s_ego
         self.info = self._measure(collided=False)
         return self._observe(), self.info.as_dict()
 
@@ -175,6 +183,9 @@ class DrivingCore:
             truncated = (not terminated) and self.steps >= self.cfg["time_limit"]
             if terminated or truncated:
                 break
+        if truncated:  # the time limit: a term of its own (0 in the printed Eq. 1)
+            summed["timeout"] = 1.0
+            reward += float(w["timeout"])
         self.info.reward_terms = summed
         return self._observe(), reward, terminated, truncated, self.info.as_dict()
 
@@ -275,7 +286,13 @@ class DrivingCore:
                 standstill=self.cfg["standstill_gap"],
                 stop_speed=self.cfg["stop_speed"],
             )
-        terms = {"goal": float(goal), "collision": float(hit), "idle": float(stopped), "gap": r_gap}
+        terms = {
+            "goal": float(goal),
+            "collision": float(hit),
+            "idle": float(stopped),
+            "gap": r_gap,
+            "timeout": 0.0,  # set by step() when the time limit ends the episode
+        }
         return StepInfo(ttc, gap, ego.speed, travelled, hit, goal, terms)
 
     def _observe(self) -> dict[str, np.ndarray]:
@@ -298,6 +315,50 @@ class DrivingCore:
             cam = self.att_raster.cameras[0]
             obs["attention_pixels"] = np.zeros((n, cam.height, cam.width), np.uint8)
         return obs
+
+    def state(self) -> np.ndarray:
+        """The privileged low-dimensional state of the current step, float32
+        ``(STATE_SIZE,)``, for a critic used only in training (asymmetric actor-critic,
+        Pinto et al. 2018; the policy never reads it): the ego's speed / 10 m/s, its
+        progress to the goal (0 at the start, 1 at the goal), the share of the time limit
+        left, TTC / 5 s and the path gap / 100 m; then the :data:`STATE_ACTORS` nearest
+        actors within :data:`STATE_RANGE` (nearest first, parked and hidden ones included),
+        each ``[1, x, y, v_x, v_y, person]``: position / 30 m and velocity / 10 m/s in the
+        ego's frame (x forward, y left); absent slots are zeros."""
+        ego, a = self.world.ego, self.world.actors
+        gd = self.cfg["goal_distance"]
+        span = gd if gd is not None else self.scenario.goal_s() - self._s0
+        out = np.zeros(STATE_SIZE, np.float32)
+        out[:5] = (
+            ego.speed / STATE_SPEED_SCALE,
+            (self._travelled - self._odo0) / max(span, 1e-6),
+            1.0 - self.steps / self.cfg["time_limit"],
+            self.info.ttc / TTC_MAX,
+            min(self.info.distance, DISTANCE_MAX) / DISTANCE_MAX,
+        )
+        if not len(a):
+            return out
+        d = a.xy - ego.xy
+        d2 = np.add.reduce(d * d, axis=1)
+        near = np.argsort(d2)[:STATE_ACTORS]
+        near = near[d2[near] < STATE_RANGE**2]
+        c, s_ = math.cos(ego.yaw), math.sin(ego.yaw)
+        dx, dy = d[near, 0], d[near, 1]
+        rel = a.yaw[near] - ego.yaw
+        v = a.speed[near]
+        rows = np.stack(
+            [
+                np.ones(len(near)),
+                (c * dx + s_ * dy) / STATE_POS_SCALE,
+                (-s_ * dx + c * dy) / STATE_POS_SCALE,
+                v * np.cos(rel) / STATE_SPEED_SCALE,
+                v * np.sin(rel) / STATE_SPEED_SCALE,
+                self._person[a.cls[near]],
+            ],
+            axis=1,
+        )
+        out[5 : 5 + rows.size] = rows.reshape(-1)
+        return out
 
     def seen_actors(self) -> np.ndarray:
         """Mask over ``world.actors``: shown by a camera in one of the last

@@ -3,9 +3,11 @@
 Keys of every step: ``pixels`` (uint8 class ids, (n_cameras, 45, 80)), ``ttc`` [s],
 ``ego_speed`` [m/s], ``distance`` [m], ``travelled`` [m], ``collision``, ``goal``, and the
 reward terms under ``("reward_terms", name)``; plus ``reward``, ``done``, ``terminated``,
-``truncated``. ``attention_pixels`` (72×128) is added with ``attention=True``, and
+``truncated``. ``attention_pixels`` (72×128) is added with ``attention=True``;
 ``expert_action`` — the scenario's scripted driver on the current state (privileged; for
-replay warm-up and demonstrations) — with ``expert=True``.
+replay warm-up and demonstrations) — with ``expert=True``; ``state`` — the privileged
+low-dimensional state (:meth:`~aegis.envs.core.DrivingCore.state`, for a critic used only in
+training) — with ``state=True``.
 """
 
 from __future__ import annotations
@@ -19,11 +21,18 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from aegis.envs import classes as C
-from aegis.envs.core import ATTENTION_SIZE, DISTANCE_MAX, POLICY_SIZE, TTC_MAX, DrivingCore
+from aegis.envs.core import (
+    ATTENTION_SIZE,
+    DISTANCE_MAX,
+    POLICY_SIZE,
+    STATE_SIZE,
+    TTC_MAX,
+    DrivingCore,
+)
 from aegis.envs.pixel_driver import PixelDriver
 from aegis.envs.scenarios import make_scenario
 
-REWARD_TERMS = ("goal", "collision", "idle", "gap")
+REWARD_TERMS = ("goal", "collision", "idle", "gap", "timeout")
 #: who labels ``expert_action`` (AegisEnv ``teacher``)
 TEACHERS = ("scripted", "seen", "pixels")
 
@@ -48,6 +57,8 @@ class AegisEnv(EnvBase):
             (DOS only: :meth:`~aegis.envs.pixel_driver.PixelDriver.teach` on this step's
             camera frames and the true ego speed — what the policy itself observes).
         action_repeat: SUMO steps per action (see :class:`~aegis.envs.core.DrivingCore`).
+        state: also emit ``state``, the privileged low-dimensional state
+            (:data:`~aegis.envs.core.STATE_SIZE` values) a training-only critic reads.
         device: torch device of the emitted tensors.
     """
 
@@ -63,6 +74,7 @@ class AegisEnv(EnvBase):
         expert: bool = False,
         teacher: str = "scripted",
         action_repeat: int = 1,
+        state: bool = False,
         device: str | torch.device = "cpu",
     ) -> None:
         if teacher not in TEACHERS:
@@ -82,6 +94,7 @@ class AegisEnv(EnvBase):
         self._seen_teacher = expert and teacher == "seen"
         self.attention = attention
         self.expert = expert
+        self.emit_state = bool(state)
         self._pixel_teacher = (
             PixelDriver(scenario, self.core.cameras) if teacher == "pixels" else None
         )
@@ -103,6 +116,8 @@ class AegisEnv(EnvBase):
             )
         if expert:
             obs["expert_action"] = Bounded(-1.0, 1.0, (1,), dtype=f32)
+        if state:
+            obs["state"] = Unbounded((STATE_SIZE,), dtype=f32)
         self.observation_spec = Composite(obs)
         self.action_spec = Bounded(-1.0, 1.0, (1,), dtype=f32)
         self.reward_spec = Unbounded((1,), dtype=f32)
@@ -141,6 +156,8 @@ class AegisEnv(EnvBase):
         out["collision"], out["goal"] = flags.unbind(0)
         if self.attention:
             out["attention_pixels"] = torch.from_numpy(obs["attention_pixels"]).to(self.device)
+        if self.emit_state:
+            out["state"] = torch.from_numpy(self.core.state()).to(self.device)
         if self.expert:
             if self._pixel_teacher is None:
                 a = self.core.expert_action(seen_only=self._seen_teacher)

@@ -97,6 +97,12 @@ class GuidedTD3Loss(TD3Loss):
         with params[0].to_module(self.qvalue_network, preserve_module_state=False):
             return self.qvalue_network.module.values(obs, actions)
 
+    @property
+    def _critic_obs_keys(self) -> list:
+        """What the critic reads besides the action (``pixels``, or an asymmetric critic's
+        ``state``)."""
+        return [k for k in self.qvalue_network.in_keys if k != self.tensor_keys.action]
+
     def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         if not self.twin_heads:
             return super().value_loss(tensordict)
@@ -105,7 +111,9 @@ class GuidedTD3Loss(TD3Loss):
         act = tensordict.get(self.tensor_keys.action)
         noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
         with torch.no_grad():
-            nxt = step_mdp(tensordict).select(*self.actor_network.in_keys, strict=False)
+            nxt = step_mdp(tensordict).select(
+                *self.actor_network.in_keys, *self._critic_obs_keys, strict=False
+            )
             with self.target_actor_network_params.to_module(
                 self.actor_network, preserve_module_state=False
             ):
@@ -143,7 +151,7 @@ class GuidedTD3Loss(TD3Loss):
             extra.append(self.guidance.tensor_keys.human_attention)
         if self.ttc is not None and self.ttc.beta > 0:
             extra.append(self.ttc.tensor_keys.ttc)
-        td = tensordict.select(*keys, *extra, strict=False)
+        td = tensordict.select(*keys, *extra, *self._critic_obs_keys, strict=False)
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td = self.actor_network(td)
         # TD3's actor maximises Q1 only: run just the first critic (or head) on π(s)

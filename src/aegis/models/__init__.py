@@ -12,6 +12,7 @@ from aegis.models.policy import (
     grid_shape,
     mlp,
 )
+from aegis.models.state_critic import StateTwinQ
 
 __all__ = [
     "AttentionEncoder",
@@ -19,6 +20,7 @@ __all__ = [
     "PPOPolicyHead",
     "PPOTrunk",
     "QValueNet",
+    "StateTwinQ",
     "TwinQValueNet",
     "grid_shape",
     "mlp",

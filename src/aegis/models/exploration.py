@@ -73,3 +73,40 @@ class ExpertWarmup(TensorDictModuleBase):
         noisy = expert + self.sigma * torch.randn_like(expert)
         tensordict.set(self.action_key, noisy.clamp(-1.0, 1.0))
         return tensordict
+
+
+class ConstantWarmup(ExpertWarmup):
+    """Overwrite ``action`` with ``clip(value + N(0, σ²), −1, 1)`` for the first ``frames``
+    frames: a warm-up that reads no scripted driver (the authors' code drove its first
+    episodes at a constant throttle of 0.5). Marks ``demo`` as :class:`ExpertWarmup` does.
+
+    Args:
+        frames: number of warm-up frames (counted by :meth:`step`).
+        value: the constant action in [−1, 1].
+        sigma: noise std [action units].
+        action_key, demo_key: as :class:`ExpertWarmup`.
+    """
+
+    def __init__(
+        self,
+        *,
+        frames: int,
+        value: float,
+        sigma: float = 0.0,
+        action_key: str = "action",
+        demo_key: str = "demo",
+    ) -> None:
+        if not -1.0 <= value <= 1.0:
+            raise ValueError(f"value must be in [-1, 1], got {value!r}")
+        super().__init__(frames=frames, sigma=sigma, action_key=action_key, demo_key=demo_key)
+        self.in_keys = [action_key]
+        self.value = float(value)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(self.action_key)
+        flag = torch.full((*action.shape[:-1], 1), self.active, device=action.device)
+        tensordict.set(self.demo_key, flag)
+        if self.active:
+            noisy = self.value + self.sigma * torch.randn_like(action)
+            tensordict.set(self.action_key, noisy.clamp(-1.0, 1.0))
+        return tensordict

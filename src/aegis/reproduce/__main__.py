@@ -17,6 +17,7 @@ from aegis.reproduce.grid import execute
 from aegis.reproduce.report import write_report
 from aegis.reproduce.targets import TARGETS, plan
 from aegis.trainers.common import atomic_write_text, git_hash
+from aegis.trainers.config import RECIPES
 
 log = logging.getLogger("aegis.reproduce")
 
@@ -33,7 +34,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--seeds", type=int, nargs="+", default=None, help="default: 0 … budget's count − 1"
     )
-    p.add_argument("--root", type=Path, default=None, help="default: repro/<budget>")
+    p.add_argument(
+        "--recipe",
+        choices=RECIPES,
+        default="reward",
+        help="reward (from the reward alone) | imitation (a scripted driver's labels beside RL)",
+    )
+    p.add_argument("--root", type=Path, default=None, help="default: repro/<budget> (+ -imitation)")
     p.add_argument("--workers", type=int, default=2, help="jobs at a time on this machine")
     p.add_argument("--threads", type=int, default=1, help="torch threads (Ray CPUs) per job")
     p.add_argument("--ray-address", default=None, help="Ray cluster address, or local")
@@ -49,8 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"unknown target(s) {unknown!r}; valid: {sorted(TARGETS)} or all (see --list)")
     budget = BUDGETS[args.budget]
     seeds = args.seeds if args.seeds is not None else list(range(budget.seeds))
-    root = args.root or Path("repro") / budget.name
-    ctx = Context(root=root, budget=budget, seeds=seeds)
+    suffix = "" if args.recipe == "reward" else f"-{args.recipe}"
+    root = args.root or Path("repro") / f"{budget.name}{suffix}"
+    ctx = Context(root=root, budget=budget, seeds=seeds, recipe=args.recipe)
     runs, evals = plan(ctx, names)
     log.info("targets %s: %d runs, %d evaluations under %s", names, len(runs), len(evals), root)
     t0 = time.perf_counter()
@@ -66,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
             {
                 "git": git_hash(),
                 "budget": budget.name,
+                "recipe": args.recipe,
                 "seeds": seeds,
                 "targets": {**old.get("targets", {}), **written},
                 "job_seconds": {**old.get("job_seconds", {}), **seconds},

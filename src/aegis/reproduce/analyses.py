@@ -239,40 +239,55 @@ def frames(ctx: Context) -> list[Path]:
     )
 
 
-def curves(ctx: Context) -> list[Path]:
-    from aegis.reproduce.curves import episodes_to_reach, load_curves
+CURVE_METHODS = ("aegis", "vanilla")
 
-    curves = {
-        sc: {
-            m: load_curves([r.run_dir(ctx.root) for r in free_runs(ctx, sc, m)])
-            for m in FREE_METHODS
-        }
-        for sc in TD3_SCENARIOS
-    }
-    header, rows = (
-        [
-            "scenario",
-            "Vanilla's best mean eval return",
-            *(f"{m}: episodes to reach it" for m in FREE_METHODS),
-        ],
-        [],
-    )
-    for sc, by_m in curves.items():
-        best = (
-            float(np.nanmax(by_m["vanilla"]["return_mean"]))
-            if len(by_m["vanilla"]["episodes"])
-            else float("nan")
+
+def curves(ctx: Context) -> list[Path]:
+    """The training-phase claim: per TD3 scenario, Vanilla's best seed-mean training return,
+    the episodes Vanilla and AEGIS need to reach it, their ratio with a 95 % bootstrap CI
+    over seeds, and the curves (return, survival distance, success vs training episodes)."""
+    from aegis.reproduce.curves import episode_curves, episode_grid, speedup
+
+    header = [
+        "scenario",
+        "Vanilla's best mean training return",
+        "Vanilla: episodes to it",
+        "AEGIS: episodes to it",
+        "ratio Vanilla / AEGIS [95 % CI]",
+        "AEGIS faster by",
+    ]
+    rows, recs, figs = [], [], {}
+    for sc in TD3_SCENARIOS:
+        runs = {m: [r.run_dir(ctx.root) for r in free_runs(ctx, sc, m)] for m in CURVE_METHODS}
+        sp = speedup(runs["aegis"], runs["vanilla"])
+        grid = episode_grid([*runs["aegis"], *runs["vanilla"]])
+        figs[sc] = {m: episode_curves(r, grid) for m, r in runs.items()}
+        faster = f"{100 * (sp['ratio'] - 1):+.0f} %" if np.isfinite(sp["ratio"]) else "—"
+        rows.append(
+            [
+                sc,
+                f"{sp['best']:.1f}",
+                _episodes(sp["episodes_vanilla"]),
+                _episodes(sp["episodes_aegis"]),
+                f"{sp['ratio']:.2f} [{sp['low']:.2f}, {sp['high']:.2f}]",
+                faster,
+            ]
         )
-        rows.append([sc, f"{best:.1f}", *(episodes_to_reach(by_m[m], best) for m in FREE_METHODS)])
-    paths = stats.write_table(
-        ctx.out / "training_curves",
-        header,
-        rows,
-        note=_note(ctx, where="train town (periodic evaluations)", cells=False)
-        + " Curves: mean ± 95 % bootstrap CI over seeds.",
+        recs.append({"row": sc, **sp})
+    note = (
+        _note(ctx, where="train town (training episodes: running mean of the last 20)", cells=False)
+        + " Ratio: episodes Vanilla needs to reach its best seed-mean training return over the"
+        " episodes AEGIS needs to first reach it (the paper: 270 % faster in car following,"
+        " 150 % in the left turn); CI: seeds resampled (2,000 times); a resample in which AEGIS"
+        " never reaches it counts 0."
     )
-    paths += figures.training_curves(curves, ctx.out / "training_curves")
+    paths = stats.write_table(ctx.out / "training_curves", header, rows, records=recs, note=note)
+    paths += figures.training_curves(figs, ctx.out / "training_curves")
     return paths
+
+
+def _episodes(x: float) -> str:
+    return f"{x:.0f}" if np.isfinite(x) else "not reached"
 
 
 def videos(ctx: Context, scenarios, methods, spec) -> list[Path]:
@@ -294,7 +309,7 @@ def _note(
     ctx: Context, *, fixed: bool = False, where: str = "unseen test town", cells: bool = True
 ) -> str:
     setting = f"fixed action {FIXED_ACTION}" if fixed else "free action"
-    note = f"Budget {ctx.budget.name}, seeds {ctx.seeds}; {where}, {setting}."
+    note = f"Recipe {ctx.recipe}, budget {ctx.budget.name}, seeds {ctx.seeds}; {where}, {setting}."
     if cells:
         note += " Cells: mean ± std over seeds [95 % bootstrap CI of the mean]."
     return note

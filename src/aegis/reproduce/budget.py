@@ -20,16 +20,20 @@ FIXED_ACTION = 0.6  # the paper's fixed-action setting (throttle 0.6)
 
 @dataclasses.dataclass(frozen=True)
 class Budget:
-    """How much each run and evaluation gets."""
+    """How much each run and evaluation gets. ``td3_frames`` / ``ppo_frames``: decisions per
+    run (per scenario for TD3); None = the recipe's shipped YAML's ``total_frames``.
+    ``imitation_overrides`` are added to a run of the imitation recipe (its warm-up and
+    demonstration settings, shrunk for a smoke run)."""
 
     name: str
-    td3_frames: dict[str, int]  # per scenario
-    ppo_frames: int
+    td3_frames: dict[str, int] | None
+    ppo_frames: int | None
     episodes: int
     seeds: int
     corruption: tuple[float, ...]
     td3_overrides: tuple[str, ...] = ()
     ppo_overrides: tuple[str, ...] = ()
+    imitation_overrides: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
 
 
 BUDGETS = {
@@ -53,24 +57,25 @@ BUDGETS = {
         ),
         ppo_overrides=(
             "collector.frames_per_batch=64",
-            "collector.init_random_frames=64",  # the YAMLs' warm-up batch, shrunk with it
-            "bc.updates=3",
-            "loss.demo_replay=128",
             "optim.epochs=1",
             "optim.minibatch=32",
             "eval.every_frames=64",
             "eval.episodes=1",
             "logger.backend=none",
         ),
+        imitation_overrides={
+            "ppo": (
+                "collector.init_random_frames=64",  # the YAMLs' warm-up batch, shrunk with it
+                "bc.updates=3",
+                "loss.demo_replay=128",
+            )
+        },
     ),
-    # TD3: the README main job's 8,000 decisions for the left turn; car following its YAML's
-    # 16,000 (8,000 of scripted warm-up and the clone, then 8,000 of TD3); PPO at its YAML's
-    # 8,192 decisions (a cloned warm-up batch, then three PPO batches: ~32 min a run here,
-    # two at a time)
+    # every run at its recipe's shipped budget (the YAML's total_frames)
     "full": Budget(
         "full",
-        td3_frames={"car_following": 16_000, "left_turn": 8_000},
-        ppo_frames=8_192,
+        td3_frames=None,
+        ppo_frames=None,
         episodes=10,
         seeds=5,
         corruption=(0.0, 0.1, 0.2, 0.3),
@@ -78,11 +83,21 @@ BUDGETS = {
 }
 
 
+def shipped_frames(algo: str, scenario: str, recipe: str) -> int:
+    """``total_frames`` of the recipe's shipped YAML for ``algo`` × ``scenario``."""
+    from aegis.trainers.config import load_config
+
+    return int(load_config(algo, scenario=scenario, recipe=recipe)["total_frames"])
+
+
 @dataclasses.dataclass
 class Context:
+    """A grid: where it lives, its budget, seeds and recipe (``reward`` or ``imitation``)."""
+
     root: Path
     budget: Budget
     seeds: list[int]
+    recipe: str = "reward"
 
     @property
     def out(self) -> Path:
@@ -90,12 +105,19 @@ class Context:
 
     def td3(self, scenario: str, method: str, seed: int, *extra: str) -> RunSpec:
         b = self.budget
-        frames = b.td3_frames[scenario]
-        return RunSpec("td3", scenario, method, seed, frames, (*b.td3_overrides, *extra))
+        frames = (b.td3_frames or {}).get(scenario) or shipped_frames("td3", scenario, self.recipe)
+        over = (*b.td3_overrides, *(b.imitation_overrides.get("td3", ()) if self._imit else ()))
+        return RunSpec("td3", scenario, method, seed, frames, (*over, *extra), self.recipe)
 
     def ppo(self, scenario: str, method: str, seed: int) -> RunSpec:
         b = self.budget
-        return RunSpec("ppo", scenario, method, seed, b.ppo_frames, b.ppo_overrides)
+        frames = b.ppo_frames or shipped_frames("ppo", scenario, self.recipe)
+        over = (*b.ppo_overrides, *(b.imitation_overrides.get("ppo", ()) if self._imit else ()))
+        return RunSpec("ppo", scenario, method, seed, frames, over, self.recipe)
+
+    @property
+    def _imit(self) -> bool:
+        return self.recipe == "imitation"
 
     def evaluation(self, run: RunSpec, **kw) -> EvalSpec:
         return EvalSpec(run, episodes=self.budget.episodes, **kw)

@@ -63,3 +63,104 @@ def episodes_to_reach(curve: dict[str, np.ndarray], level: float) -> str:
         return "—"
     hit = np.nonzero(curve["return_mean"] >= level)[0]
     return f"{curve['episodes'][hit[0]]:.0f}" if hit.size else "not reached"
+
+
+# ---------------------------------------------------------------- training-episode curves
+#: what a training curve shows per episode: the trainer's running means over the last 20
+#: finished training episodes (``train/return``, ``train/travelled``, ``train/success``)
+EPISODE_METRICS = ("return", "travelled", "success")
+
+
+def episode_series(run: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(episodes, value)`` of a ``train/`` metric: the value logged after each batch
+    against the number of training episodes finished by then (the last value per episode
+    count)."""
+    eps, val = read_scalar(run, "train", "episodes"), read_scalar(run, "train", name)
+    by_episode: dict[float, float] = {}
+    for step in sorted(set(eps) & set(val)):
+        by_episode[eps[step]] = val[step]
+    x = np.asarray(sorted(by_episode), dtype=float)
+    return x, np.asarray([by_episode[e] for e in x], dtype=float)
+
+
+def on_grid(runs: Sequence[Path], name: str, grid: np.ndarray) -> np.ndarray:
+    """``(runs, len(grid))``: each run's ``train/`` metric interpolated at the episode
+    counts ``grid`` (NaN outside the episodes it logged)."""
+    out = np.full((len(runs), len(grid)), np.nan)
+    for i, r in enumerate(runs):
+        x, y = episode_series(r, name)
+        if len(x):
+            out[i] = np.interp(grid, x, y, left=np.nan, right=np.nan)
+    return out
+
+
+def episode_grid(runs: Sequence[Path], *, step: float = 10.0) -> np.ndarray:
+    """Episode counts every ``step`` up to the fewest any of ``runs`` finished."""
+    ends = [episode_series(r, "return")[0] for r in runs]
+    last = min((float(x[-1]) for x in ends if len(x)), default=0.0)
+    first = max((float(x[0]) for x in ends if len(x)), default=0.0)
+    return np.arange(np.ceil(first / step) * step, last + 1e-9, step)
+
+
+def episode_curves(runs: Sequence[Path], grid: np.ndarray) -> dict[str, np.ndarray]:
+    """``episodes`` and per :data:`EPISODE_METRICS` the seed mean and 95 % bootstrap CI."""
+    out: dict[str, np.ndarray] = {"episodes": grid}
+    for name in EPISODE_METRICS:
+        vals = on_grid(runs, name, grid)
+        rows = [stats.summary(list(vals[:, j])) for j in range(len(grid))]
+        for part, key in (("mean", "mean"), ("low", "ci_low"), ("high", "ci_high")):
+            out[f"{name}_{part}"] = np.asarray([r[key] for r in rows], dtype=float)
+    return out
+
+
+def first_reach(mean: np.ndarray, grid: np.ndarray, level: float) -> float:
+    """The first episode count at which the curve ``mean`` reaches ``level`` (NaN: never)."""
+    hit = np.nonzero(mean >= level - 1e-9)[0]
+    return float(grid[hit[0]]) if hit.size else float("nan")
+
+
+def speedup(
+    aegis: Sequence[Path],
+    vanilla: Sequence[Path],
+    *,
+    boot: int = 2000,
+    seed: int = 0,
+    step: float = 10.0,
+) -> dict[str, float]:
+    """The paper's training-phase measure: Vanilla's best seed-mean training return (the
+    maximum of its curve), the episodes Vanilla needs to reach it and the episodes AEGIS
+    needs to first reach it, and their ratio ``episodes_vanilla / episodes_aegis`` (> 1:
+    AEGIS reaches it sooner; "x % faster" reads (ratio − 1) · 100 %). The 95 % CI
+    resamples the seeds of each method with replacement (``boot`` times) and recomputes
+    all of it; a resample in which AEGIS never reaches the level counts as ratio 0."""
+    grid = episode_grid([*aegis, *vanilla], step=step)
+    if len(grid) == 0:
+        nan = float("nan")
+        return dict(
+            best=nan, episodes_vanilla=nan, episodes_aegis=nan, ratio=nan, low=nan, high=nan
+        )
+    a_all, v_all = on_grid(aegis, "return", grid), on_grid(vanilla, "return", grid)
+
+    def measure(a: np.ndarray, v: np.ndarray) -> tuple[float, float, float, float]:
+        va, aa = np.nanmean(v, axis=0), np.nanmean(a, axis=0)
+        best = float(np.nanmax(va))
+        ev, ea = first_reach(va, grid, best), first_reach(aa, grid, best)
+        ratio = ev / ea if np.isfinite(ea) and ea > 0 else 0.0
+        return best, ev, ea, ratio
+
+    best, ev, ea, ratio = measure(a_all, v_all)
+    rng = np.random.default_rng(seed)
+    ratios = []
+    for _ in range(boot):
+        ia = rng.integers(0, len(aegis), len(aegis))
+        iv = rng.integers(0, len(vanilla), len(vanilla))
+        ratios.append(measure(a_all[ia], v_all[iv])[3])
+    low, high = np.percentile(ratios, [2.5, 97.5])
+    return dict(
+        best=best,
+        episodes_vanilla=ev,
+        episodes_aegis=ea,
+        ratio=ratio,
+        low=float(low),
+        high=float(high),
+    )

@@ -65,16 +65,16 @@ def cc_reward_scatter(
 
 
 def training_curves(curves: dict[str, dict[str, dict]], base: Path) -> list[Path]:
-    """Eval return and success vs training episodes, mean and 95 % CI band per method."""
-    fig, axes = plt.subplots(2, len(curves), figsize=(5 * len(curves), 6), squeeze=False)
+    """Training return, survival distance and success (running means over the last 20
+    training episodes) vs training episodes, seed mean and 95 % CI band per method."""
+    keys = (("return", "return"), ("travelled", "survival distance [m]"), ("success", "success"))
+    fig, axes = plt.subplots(len(keys), len(curves), figsize=(5 * len(curves), 8), squeeze=False)
     for col, (sc, by_m) in enumerate(curves.items()):
-        for row, key in enumerate(("return", "success")):
+        for row, (key, label) in enumerate(keys):
             ax = axes[row][col]
             for m, c in by_m.items():
                 if len(c["episodes"]):
-                    ax.plot(
-                        c["episodes"], c[f"{key}_mean"], label=m, color=COLOURS.get(m), marker="o"
-                    )
+                    ax.plot(c["episodes"], c[f"{key}_mean"], label=m, color=COLOURS.get(m))
                     ax.fill_between(
                         c["episodes"],
                         c[f"{key}_low"],
@@ -83,7 +83,7 @@ def training_curves(curves: dict[str, dict[str, dict]], base: Path) -> list[Path
                         color=COLOURS.get(m),
                     )
             ax.set_xlabel("training episodes")
-            ax.set_ylabel(f"eval {key} (train town)")
+            ax.set_ylabel(f"training {label}")
             ax.set_title(sc)
             ax.legend(fontsize=8)
     return save(fig, base)

@@ -27,8 +27,9 @@ log = logging.getLogger(__name__)
 
 @dataclasses.dataclass(frozen=True)
 class RunSpec:
-    """One training run: algorithm, scenario, method, seed, budget and config overrides
-    (``section.key=value``)."""
+    """One training run: algorithm, scenario, method, seed, budget, config overrides
+    (``section.key=value``) and the recipe (``reward``: from the reward alone;
+    ``imitation``: from a scripted driver's labels beside RL), which is in its name."""
 
     algo: str
     scenario: str
@@ -36,10 +37,14 @@ class RunSpec:
     seed: int
     total_frames: int
     overrides: tuple[str, ...] = ()
+    recipe: str = "reward"
 
     @property
     def name(self) -> str:
-        base = f"{self.scenario}__{self.algo}__{self.method}__s{self.seed}__{self.total_frames}"
+        base = (
+            f"{self.scenario}__{self.algo}__{self.method}__{self.recipe}__s{self.seed}__"
+            f"{self.total_frames}"
+        )
         if not self.overrides:
             return base
         return base + "__" + hashlib.sha1(" ".join(self.overrides).encode()).hexdigest()[:8]
@@ -58,6 +63,8 @@ class RunSpec:
             f"aegis.trainers.{self.algo}",
             "--scenario",
             self.scenario,
+            "--recipe",
+            self.recipe,
             "--method",
             self.method,
             "--seed",

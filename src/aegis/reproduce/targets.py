@@ -142,12 +142,14 @@ TARGETS: dict[str, Target] = {
         ),
         Target(
             "training_curves",
-            "eval return and success against episodes, and the episodes each method needs to "
-            "reach Vanilla's best reward",
-            _plan_free(),
+            "training return, survival distance and success against episodes, AEGIS and "
+            "Vanilla, and the episodes each needs to reach Vanilla's best mean return (ratio, "
+            "bootstrap CI)",
+            lambda ctx: all_evals(ctx, TD3_SCENARIOS, A.CURVE_METHODS, free_evals),
             A.curves,
-            "Paper Fig. 4: AEGIS reaches Vanilla's highest performance with fewer episodes (no "
-            "number printed).",
+            "Paper Fig. 4 and §Evaluation of Training Phase: AEGIS reaches the highest reward "
+            "achieved by Vanilla in fewer episodes, 270 % faster in car following and 150 % "
+            "faster in the left turn.",
         ),
         Target(
             "attention_video",

@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 
 #: config keys a resumed run must keep: changing one would make another run of the checkpoint
 #: (``network`` and ``env.frames``: another architecture, whose weights do not load)
-RESUME_FIXED = ("algo", "method", "seed", "env.scenario", "env.frames", "network")
+RESUME_FIXED = ("algo", "recipe", "method", "seed", "env.scenario", "env.frames", "network")
 
 
 class RunDirError(RuntimeError):
@@ -46,6 +46,11 @@ def parse_cli(algo: str, argv: list[str] | None, description: str) -> tuple[dict
         epilog="Any config key: --section.key=value (e.g. --loss.alpha=0.1)",
     )
     p.add_argument("--scenario", default=None)
+    p.add_argument(
+        "--recipe",
+        default=None,
+        help="reward (default: from the reward alone) | imitation (a scripted driver's labels)",
+    )
     p.add_argument("--method", default=None, help="aegis | vanilla | random | cam | bc")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--total-frames", type=int, default=None)
@@ -72,22 +77,31 @@ def parse_cli(algo: str, argv: list[str] | None, description: str) -> tuple[dict
             overrides.append((key, str(val)))
     # a sweep agent names the scenario as a config key: it selects the scenario's YAML just
     # as --scenario does
-    swept = [v for k, v in overrides if k == "env.scenario"]
-    scenario = args.scenario
-    if swept:
-        if scenario is not None and swept[-1] != scenario:
-            p.error(f"--scenario {scenario!r} and --env.scenario={swept[-1]!r} disagree")
-        scenario = swept[-1]
+    scenario = _selector(p, overrides, "env.scenario", "--scenario", args.scenario)
+    recipe = _selector(p, overrides, "recipe", "--recipe", args.recipe)
     if args.resume and args.run_dir is None:
         p.error("--resume needs --run-dir")
     try:
         if args.resume and (Path(args.run_dir) / "config.yaml").exists():
             cfg = resumed_config(algo, Path(args.run_dir), overrides, scenario=scenario)
         else:
-            cfg = load_config(algo, scenario=scenario, path=args.config, overrides=overrides)
+            cfg = load_config(
+                algo, scenario=scenario, path=args.config, overrides=overrides, recipe=recipe
+            )
     except (ValueError, RunDirError) as err:
         p.error(str(err))
     return cfg, args.resume
+
+
+def _selector(p, overrides: list[tuple[str, str]], key: str, flag: str, given: str | None):
+    """A value that selects the YAML (scenario, recipe): a sweep agent names it as a config
+    key (``--key=value``), which selects the YAML just as the flag does."""
+    swept = [v for k, v in overrides if k == key]
+    if swept:
+        if given is not None and swept[-1] != given:
+            p.error(f"{flag} {given!r} and --{key}={swept[-1]!r} disagree")
+        return swept[-1]
+    return given
 
 
 def resumed_config(

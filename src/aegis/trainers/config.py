@@ -16,6 +16,10 @@ import yaml
 from aegis.envs.scenarios import SCENARIOS
 
 _COMMON: dict[str, Any] = {
+    # reward: learns from the reward alone (the paper's method class; nothing reads a
+    # scripted driver); imitation: learns from a privileged scripted driver's labels beside
+    # the RL objective (configs/imitation/, docs/training.md)
+    "recipe": "reward",
     "method": "aegis",  # aegis | vanilla | random | cam | bc
     "seed": 0,
     "total_frames": 100_000,
@@ -34,7 +38,16 @@ _COMMON: dict[str, Any] = {
     },
     # class_encoding: id = each frame one channel, class id / (N - 1) (the original single
     # channel); groups = one 0/1 channel per class group (aegis.envs.classes.CLASS_GROUPS)
-    "network": {"channels": [6, 16], "d": 12, "hidden": 256, "class_encoding": "id"},
+    # critic: pixels = the critic reads the camera frames (the paper's); state = the
+    # simulator's low-dimensional state, in training only (asymmetric actor-critic; the
+    # policy still drives from pixels; aegis.models.state_critic)
+    "network": {
+        "channels": [6, 16],
+        "d": 12,
+        "hidden": 256,
+        "class_encoding": "id",
+        "critic": "pixels",
+    },
     "attention": {"grid": None, "switch_off": True},  # maps on the machine grid; off after window
     # periodic train-town evaluations keep the best actor; at the end it drives the unseen
     # test town (test_episodes seeds; DOS: the 20 evaluation cases)
@@ -47,14 +60,16 @@ _COMMON: dict[str, Any] = {
 
 TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     "algo": "td3",
-    # warm-up: the first init_random_frames come from the scripted driver + N(0, warmup_noise²)
-    # ("expert") or uniform random actions ("random", TorchRL's default); see
+    # warm-up: the first init_random_frames are uniform random actions ("random", TorchRL's
+    # default), a constant action + N(0, warmup_noise²) ("constant"), or — imitation recipe and
+    # the bc baseline — the scripted driver + N(0, warmup_noise²) ("expert"); see
     # aegis.models.exploration
     "collector": {
         "frames_per_batch": 50,
         "init_random_frames": 1_500,
-        "warmup": "expert",
+        "warmup": "random",
         "warmup_noise": 0.5,
+        "warmup_action": 0.5,  # warmup: constant — the action held (+ noise) [−1, 1]
     },
     "replay_buffer": {"size": 38_400, "batch_size": 16},
     # TD3 critic: one encoder shared by the two Q heads (the authors'), else two critics
@@ -166,6 +181,9 @@ PPO_DEFAULTS["network"] = {
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
 #: network.class_encoding values (factories.class_groups)
 CLASS_ENCODINGS = ("id", "groups")
+RECIPES = ("reward", "imitation")
+#: network.critic values: what the critic (TD3) or the value head (PPO) reads
+CRITIC_INPUTS = ("pixels", "state")
 #: the shipped YAMLs (package data: a wheel install has them too)
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
@@ -216,8 +234,11 @@ def apply_override(cfg: dict, dotted: str, raw: str) -> None:
     node[leaf] = _coerce(dotted, node[leaf], yaml.safe_load(raw))
 
 
-def config_path(algo: str, scenario: str) -> Path:
-    return CONFIG_DIR / f"{algo}_{scenario}.yaml"
+def config_path(algo: str, scenario: str, recipe: str = "reward") -> Path:
+    """The shipped YAML of a recipe: ``configs/{algo}_{scenario}.yaml`` (reward) or
+    ``configs/{recipe}/{algo}_{scenario}.yaml``."""
+    folder = CONFIG_DIR if recipe == "reward" else CONFIG_DIR / recipe
+    return folder / f"{algo}_{scenario}.yaml"
 
 
 def load_config(
@@ -226,15 +247,24 @@ def load_config(
     scenario: str | None = None,
     path: str | Path | None = None,
     overrides: list[tuple[str, str]] = (),
+    recipe: str | None = None,
 ) -> dict[str, Any]:
-    """Defaults ← YAML (``path`` or ``configs/{algo}_{scenario}.yaml`` if present) ← overrides."""
+    """Defaults ← YAML (``path``, or the scenario's YAML of ``recipe`` — default the reward
+    recipe — if shipped) ← overrides."""
     if algo not in DEFAULTS:
         raise ValueError(f"unknown algorithm {algo!r}; valid: {sorted(DEFAULTS)}")
     if scenario is not None and scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {sorted(SCENARIOS)}")
+    if recipe is not None and recipe not in RECIPES:
+        raise ValueError(f"unknown recipe {recipe!r}; valid: {list(RECIPES)}")
     cfg = copy.deepcopy(DEFAULTS[algo])
-    if path is None and scenario is not None and config_path(algo, scenario).exists():
-        path = config_path(algo, scenario)
+    if path is None and scenario is not None:
+        shipped = config_path(algo, scenario, recipe or "reward")
+        if shipped.exists():
+            path = shipped
+        elif recipe not in (None, "reward"):
+            have = sorted(q.stem for q in shipped.parent.glob(f"{algo}_*.yaml"))
+            raise ValueError(f"no {recipe} recipe for {algo} {scenario!r}; shipped: {have}")
     if path is not None:
         p = Path(path)
         try:
@@ -248,8 +278,26 @@ def load_config(
         cfg["env"]["scenario"] = scenario
     for k, v in overrides:
         apply_override(cfg, k, v)
+    if recipe is not None and cfg["recipe"] != recipe:
+        raise ValueError(f"config {str(path)!r} is recipe {cfg['recipe']!r}, not {recipe!r}")
     validate(cfg)
     return cfg
+
+
+def scripted_reads(cfg: dict[str, Any]) -> list[str]:
+    """The config's settings that make training read the scenario's scripted driver (its
+    warm-up, a clone of it, its labels on the learner's states), as ``key=value``."""
+    c, lc = cfg["collector"], cfg["loss"]
+    out = []
+    if c["warmup"] == "expert" and c["init_random_frames"] > 0:
+        out.append(f"collector.warmup='expert' (init_random_frames {c['init_random_frames']})")
+    if cfg["bc"].get("pretrain"):
+        out.append("bc.pretrain=True")
+    if lc["demo_bc"] > 0:
+        out.append(f"loss.demo_bc={lc['demo_bc']!r}")
+    if lc.get("demo_replay", 0) > 0:
+        out.append(f"loss.demo_replay={lc['demo_replay']!r}")
+    return out
 
 
 def validate(cfg: dict[str, Any]) -> None:
@@ -280,6 +328,10 @@ def validate(cfg: dict[str, Any]) -> None:
                 "PPO's scripted warm-up fills the aggregated demonstrations: it needs "
                 f"loss.demo_replay > 0, got {cfg['loss']['demo_replay']!r}"
             )
+    if cfg["network"]["critic"] not in CRITIC_INPUTS:
+        raise ValueError(
+            f"network.critic must be one of {CRITIC_INPUTS}, got {cfg['network']['critic']!r}"
+        )
     enc = cfg["network"].get("class_encoding", "id")
     if enc not in CLASS_ENCODINGS:
         raise ValueError(f"network.class_encoding must be one of {CLASS_ENCODINGS}, got {enc!r}")
@@ -288,3 +340,24 @@ def validate(cfg: dict[str, Any]) -> None:
         raise ValueError(f"optim.target_kl must be > 0 or None, got {kl!r}")
     if cfg["method"] == "vanilla":
         cfg["loss"]["alpha"] = 0.0
+    _check_recipe(cfg)
+
+
+def _check_recipe(cfg: dict[str, Any]) -> None:
+    """The recipe's promise: ``reward`` reads no scripted driver (except ``bc``, the paper's
+    BC baseline, which is defined by its cloned start)."""
+    if cfg["recipe"] not in RECIPES:
+        raise ValueError(f"unknown recipe {cfg['recipe']!r}; valid: {list(RECIPES)}")
+    if cfg["method"] == "bc" and cfg["algo"] == "td3":
+        # the paper's BC baseline: cloned from the scripted warm-up, then TD3 from the reward
+        # (no demonstration term) — in either recipe
+        c = cfg["collector"]
+        c["warmup"], c["init_random_frames"] = "expert", c["init_random_frames"] or 1_500
+        cfg["bc"]["pretrain"] = True
+        cfg["loss"]["demo_bc"] = 0.0
+    reads = scripted_reads(cfg)
+    if cfg["recipe"] == "reward" and cfg["method"] != "bc" and reads:
+        raise ValueError(
+            "recipe 'reward' learns from the reward alone, but "
+            f"{', '.join(reads)} read the scripted driver; use --recipe imitation"
+        )

@@ -17,6 +17,7 @@ from torchrl.modules import (
 from torchrl.objectives.value import GAE
 
 from aegis.envs.classes import CLASS_GROUPS
+from aegis.envs.core import STATE_SIZE
 from aegis.envs.torchrl_env import AegisEnv
 from aegis.losses import AttentionGuidanceLoss, CAMTarget, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
 from aegis.models import (
@@ -24,10 +25,11 @@ from aegis.models import (
     PPOPolicyHead,
     PPOTrunk,
     QValueNet,
+    StateTwinQ,
     TwinQValueNet,
     mlp,
 )
-from aegis.models.exploration import ExpertWarmup
+from aegis.models.exploration import ConstantWarmup, ExpertWarmup
 from aegis.models.policy import AttentionEncoder, grid_shape
 from aegis.trainers.replay import FrameStackReplay
 
@@ -62,6 +64,7 @@ def make_env(
         expert=expert_labels(cfg),
         teacher=e.get("teacher", "scripted"),
         action_repeat=e.get("action_repeat", 1),
+        state=privileged_critic(cfg),
     )
     return TransformedEnv(
         base,
@@ -70,6 +73,12 @@ def make_env(
             StepCounter(),
         ),
     )
+
+
+def privileged_critic(cfg: dict[str, Any]) -> bool:
+    """Whether the critic reads the simulator's low-dimensional ``state`` instead of the
+    camera frames (``network.critic: state``; training only: the policy drives from pixels)."""
+    return cfg["network"]["critic"] == "state"
 
 
 def demo_weight(cfg: dict[str, Any]) -> float:
@@ -86,12 +95,24 @@ def expert_labels(cfg: dict[str, Any]) -> bool:
     return expert_warmup(cfg)
 
 
+WARMUPS = ("expert", "random", "constant")
+
+
 def expert_warmup(cfg: dict[str, Any]) -> bool:
-    """Whether the replay warm-up drives with the scripted driver (else uniform random)."""
-    mode = cfg.get("collector", {}).get("warmup", "random")
-    if mode not in ("expert", "random"):
-        raise ValueError(f"collector.warmup must be 'expert' or 'random', got {mode!r}")
+    """Whether the replay warm-up drives with the scripted driver (``collector.warmup``:
+    ``expert``; ``random`` = TorchRL's uniform actions, ``constant`` = ``warmup_action`` +
+    noise)."""
+    mode = cfg["collector"]["warmup"]
+    if mode not in WARMUPS:
+        raise ValueError(f"collector.warmup must be one of {WARMUPS}, got {mode!r}")
     return mode == "expert" and cfg["collector"]["init_random_frames"] > 0
+
+
+def module_warmup(cfg: dict[str, Any]) -> bool:
+    """Whether the warm-up is a policy module after the actor (scripted or constant), not
+    the collector's uniform random steps."""
+    c = cfg["collector"]
+    return expert_warmup(cfg) or (c["warmup"] == "constant" and c["init_random_frames"] > 0)
 
 
 def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -124,13 +145,21 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
     ``init_random_frames``. Every module of ``explore`` after the actor has ``step(frames)``."""
     enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
     actor = make_td3_actor(cfg)
-    # the authors' critic: one encoder, two Q heads (else two independent critics under vmap)
-    shared = cfg["network"].get("shared_critic_encoder", False)
-    critic = TensorDictModule(
-        (TwinQValueNet if shared else QValueNet)(hidden=hidden, **enc),
-        in_keys=["pixels", "action"],
-        out_keys=["state_action_value"],
-    )
+    # the authors' critic: one encoder, two Q heads (else two independent critics under vmap);
+    # or two MLPs on the privileged state (asymmetric actor-critic)
+    if privileged_critic(cfg):
+        critic = TensorDictModule(
+            StateTwinQ(state_size=STATE_SIZE, hidden=hidden),
+            in_keys=["state", "action"],
+            out_keys=["state_action_value"],
+        )
+    else:
+        shared = cfg["network"]["shared_critic_encoder"]
+        critic = TensorDictModule(
+            (TwinQValueNet if shared else QValueNet)(hidden=hidden, **enc),
+            in_keys=["pixels", "action"],
+            out_keys=["state_action_value"],
+        )
     x = cfg["exploration"]
     explore = TensorDictSequential(
         actor,
@@ -141,9 +170,15 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
             annealing_num_steps=x["annealing_frames"],
         ),
     )
+    c = cfg["collector"]
     if expert_warmup(cfg):
-        c = cfg["collector"]
         explore.append(ExpertWarmup(frames=c["init_random_frames"], sigma=c["warmup_noise"]))
+    elif module_warmup(cfg):
+        explore.append(
+            ConstantWarmup(
+                frames=c["init_random_frames"], value=c["warmup_action"], sigma=c["warmup_noise"]
+            )
+        )
     return actor, critic, explore
 
 
@@ -186,7 +221,7 @@ def make_aux_losses(
 
 def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3Loss:
     guidance, ttc = make_aux_losses(cfg, actor)
-    shared = cfg["network"].get("shared_critic_encoder", False)
+    shared = privileged_critic(cfg) or cfg["network"]["shared_critic_encoder"]
     loss = GuidedTD3Loss(
         actor,
         critic,
@@ -209,7 +244,9 @@ def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3L
 
 def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticActor, ValueOperator]:
     """Policy and value operators sharing one trunk (``ActorValueOperator``): the trunk
-    writes ``features`` and ``machine_attention``, the heads read ``features``."""
+    writes ``features`` and ``machine_attention``, the heads read ``features``. With
+    ``network.critic: state`` the value is an MLP of its own on the privileged ``state``
+    (training only) and the trunk is the policy's alone."""
     enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
     n = cfg["network"]
     speed = n.get("speed_input", False)
@@ -230,14 +267,17 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
         in_keys=["features"],
         out_keys=["loc", "scale", "ttc_pred"],
     )
-    policy = ProbabilisticActor(
-        head,
-        in_keys=["loc", "scale"],
-        spec=action_spec,
-        distribution_class=TanhNormal,
-        distribution_kwargs={"low": -1.0, "high": 1.0},
-        return_log_prob=True,
-    )
+    dist = {
+        "in_keys": ["loc", "scale"],
+        "spec": action_spec,
+        "distribution_class": TanhNormal,
+        "distribution_kwargs": {"low": -1.0, "high": 1.0},
+        "return_log_prob": True,
+    }
+    if privileged_critic(cfg):  # the value reads the simulator's state; the policy pixels
+        policy = ProbabilisticActor(TensorDictSequential(common, head), **dist)
+        return policy, ValueOperator(mlp(STATE_SIZE, hidden, 1), in_keys=["state"])
+    policy = ProbabilisticActor(head, **dist)
     value = ValueOperator(mlp(trunk.out_features, hidden, 1), in_keys=["features"])
     both = ActorValueOperator(common, policy, value)
     return both.get_policy_operator(), both.get_value_operator()
@@ -252,9 +292,10 @@ def make_ppo_loss(
     :func:`make_gae`."""
     guidance, ttc = make_aux_losses(cfg, actor)
     lc = cfg["loss"]
+    shared_trunk = not privileged_critic(cfg)
     loss = GuidedPPOLoss(
         actor,
-        critic.module[-1] if one_trunk_pass else critic,
+        critic.module[-1] if one_trunk_pass and shared_trunk else critic,
         guidance=guidance,
         ttc=ttc,
         clip_epsilon=lc["clip"],
@@ -286,6 +327,8 @@ REPLAY_KEYS = (
     "demo",
     "human_attention",  # the guidance target, computed at collection on the token grid
     "ttc",  # the TTC head's target
+    "state",  # an asymmetric critic's input (network.critic: state)
+    ("next", "state"),
     ("next", "reward"),
     ("next", "done"),
     ("next", "terminated"),

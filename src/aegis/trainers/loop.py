@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import os
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -90,11 +92,39 @@ def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTrans
     return t
 
 
+@contextlib.contextmanager
+def phase(bar, name: str) -> Iterator[Callable[[int, int], None]]:
+    """A phase of a run (an evaluation, the clone, a checkpoint): its name on the progress
+    bar and in the log while it runs; yields ``tick(done, total)``, which shows how far it
+    is (the bar's frame count does not move meanwhile)."""
+    log.info("phase: %s", name)
+    t0 = time.perf_counter()
+
+    def tick(done: int, total: int) -> None:
+        if bar is not None:
+            bar.set_description_str(f"{name} {done}/{total}")
+
+    if bar is not None:
+        bar.set_description_str(name)
+    try:
+        yield tick
+    finally:
+        if bar is not None:
+            bar.set_description_str("")
+        log.info("phase done: %s (%.1f s)", name, time.perf_counter() - t0)
+
+
 def evaluate(
-    env: EnvBase, policy, episodes: int, max_steps: int, att: AttentionMapTransform | None = None
+    env: EnvBase,
+    policy,
+    episodes: int,
+    max_steps: int,
+    att: AttentionMapTransform | None = None,
+    *,
+    tick: Callable[[int, int], None] | None = None,
 ) -> dict[str, float]:
     """Deterministic rollouts; how they end (success, collision, timeout), return, survival
-    distance, TTC, time.
+    distance, TTC, time. ``tick(done, episodes)`` is called after each episode.
 
     Driving evaluation needs no attention targets: ``att`` is switched off meanwhile.
     """
@@ -104,10 +134,12 @@ def evaluate(
     if was_on:
         att.enabled = False
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-        for _ in range(episodes):
+        for i in range(episodes):
             r = env.rollout(max_steps, policy, break_when_any_done=True)
             for k, v in episode_metrics(r).items():
                 out[k] += v
+            if tick is not None:
+                tick(i + 1, episodes)
     if was_on:
         att.enabled = True
     res = {k: v / episodes for k, v in out.items()}
@@ -128,13 +160,16 @@ def switch_off_targets(att: AttentionMapTransform | None, loss, cfg: dict[str, A
         )
 
 
-def final_summary(env, actor, loggers, cfg: dict[str, Any], progress, *, att) -> dict[str, Any]:
+def final_summary(
+    env, actor, loggers, cfg: dict[str, Any], progress, *, att, bar=None
+) -> dict[str, Any]:
     """Closing train-town evaluation (logged at the last frame, offered to the kept actor),
     then ``env`` is closed and — with ``eval.test_town`` — the kept actor drives the unseen
     test town (:func:`final_test`); returns the run summary. ``progress`` is the trainer's
-    :class:`~aegis.trainers.progress.Progress`."""
+    :class:`~aegis.trainers.progress.Progress`; ``bar`` its progress bar."""
     p = progress
-    r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att)
+    with phase(bar, "final evaluation") as tick:
+        r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att, tick=tick)
     loggers.log({f"eval/{k}": v for k, v in r.items()}, step=p.frames)
     p.best.offer(actor, r["success"], p.frames)
     env.close()  # one simulation per process: the test town needs its own
@@ -148,7 +183,8 @@ def final_summary(env, actor, loggers, cfg: dict[str, Any], progress, *, att) ->
         "attention_seconds": getattr(att, "seconds", 0.0),
     }
     if cfg["eval"]["test_town"]:
-        out["test"] = final_test(cfg, actor, p.best, loggers, frames=p.frames)
+        with phase(bar, "test town"):
+            out["test"] = final_test(cfg, actor, p.best, loggers, frames=p.frames)
     return out
 
 

@@ -233,7 +233,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             # --- evaluate (train town, own episodes; the last batch's is the final one) and
             # checkpoint (every batch: minutes)
             if p.eval_due() and p.frames < cfg["total_frames"]:
-                metrics.update(p.evaluate(env, actor, cfg, att, collector))
+                metrics.update(p.evaluate(env, actor, cfg, att, collector, bar=bar))
             loggers.log(metrics, step=p.frames)
             save_checkpoint(
                 run,
@@ -243,7 +243,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
             apply_scale_schedule(head, cfg, p.frames)  # the next batch's std
-        summary = final_summary(env, actor, loggers, cfg, p, att=att)
+        summary = final_summary(env, actor, loggers, cfg, p, att=att, bar=bar)
     finally:
         bar.close()
         collector.shutdown()

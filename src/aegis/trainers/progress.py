@@ -11,7 +11,7 @@ from typing import Any
 
 from aegis.eval.rollouts import episode_steps
 from aegis.trainers.common import rng_state, set_rng_state
-from aegis.trainers.loop import BestActor, EpisodeStats, evaluate
+from aegis.trainers.loop import BestActor, EpisodeStats, evaluate, phase
 
 log = logging.getLogger(__name__)
 
@@ -57,11 +57,15 @@ class Progress:
     def eval_due(self) -> bool:
         return self.frames >= self.next_eval
 
-    def evaluate(self, env, actor, cfg: dict[str, Any], att, collector) -> dict[str, float]:
+    def evaluate(
+        self, env, actor, cfg: dict[str, Any], att, collector, *, bar=None
+    ) -> dict[str, float]:
         """A periodic train-town evaluation (its own episodes: the collector is reset after
-        it and the cut training episode forgotten); the actor is offered to ``best``."""
+        it and the cut training episode forgotten); the actor is offered to ``best``.
+        ``bar``: the progress bar that shows it."""
         t0 = time.perf_counter()
-        r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att)
+        with phase(bar, "evaluation") as tick:
+            r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att, tick=tick)
         self.timers["eval"] += time.perf_counter() - t0
         self.best.offer(actor, r["success"], self.frames)
         collector.reset()

@@ -36,6 +36,7 @@ from aegis.trainers.factories import (
     make_replay,
     make_td3_loss,
     make_td3_modules,
+    module_warmup,
     set_torch_threads,
 )
 from aegis.trainers.loop import (
@@ -44,6 +45,7 @@ from aegis.trainers.loop import (
     batch_metrics,
     final_again,
     final_summary,
+    phase,
     show_progress,
     switch_off_targets,
 )
@@ -159,14 +161,24 @@ def q_action_spread(loss, sample, actions: tuple[float, ...] = (-1.0, 0.0, 1.0))
 
 
 def bc_pretrain(
-    loss, rb, *, updates: int, lr: float, batch_size: int, key: str = "expert_action"
+    loss,
+    rb,
+    *,
+    updates: int,
+    lr: float,
+    batch_size: int,
+    key: str = "expert_action",
+    tick=None,
 ) -> float:
     """Behaviour cloning: fit the actor's action to ``key`` (MSE) on replay samples; returns
-    the last batch's MSE. The paper's BC baseline starts RL from such a pretrained policy."""
+    the last batch's MSE. The paper's BC baseline starts RL from such a pretrained policy.
+    ``tick(done, updates)`` is called every 100 updates."""
     params = trainable(loss.actor_network_params)
     opt = torch.optim.Adam(params, lr=lr)
     mse = torch.zeros(())
-    for _ in range(updates):
+    for i in range(updates):
+        if tick is not None and i % 100 == 0:
+            tick(i, updates)
         sample = rb.sample(batch_size=batch_size)
         with loss.actor_network_params.to_module(loss.actor_network):
             out = loss.actor_network(sample.select(*loss.actor_network.in_keys))
@@ -228,9 +240,10 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         explore,
         frames_per_batch=col["frames_per_batch"],
         total_frames=remaining,
-        # the scripted-driver warm-up is a policy module (ExpertWarmup), not random steps
+        # a scripted or constant warm-up is a policy module (ExpertWarmup, ConstantWarmup),
+        # not random steps
         init_random_frames=0
-        if expert_warmup(cfg)
+        if module_warmup(cfg)
         else max(col["init_random_frames"] - p.frames, 0),
         auto_register_policy_transforms=True,
     )
@@ -243,7 +256,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     def checkpoint() -> None:
         state = {**learner.state_dict(), **p.state_dict()}
         state.update(explore=explore.state_dict(), bc_done=bc_done)
-        save_checkpoint(run, state, rb if ckc["replay"] else None)
+        with phase(bar, "checkpoint"):
+            save_checkpoint(run, state, rb if ckc["replay"] else None)
         clock.saved(p.frames)
 
     bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
@@ -266,7 +280,10 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 checkpoint()  # the warm-up's frames are safe before the first update
             if p.frames >= col["init_random_frames"] and len(rb) >= rb.batch_size:
                 if not bc_done:
-                    p.updates, m = clone_then_fit_critic(learner, rb, cfg["bc"], p.updates)
+                    with phase(bar, "behaviour cloning") as tick:
+                        p.updates, m = clone_then_fit_critic(
+                            learner, rb, cfg["bc"], p.updates, tick=tick
+                        )
                     metrics.update(m)
                     bc_done = True
                     checkpoint()  # the clone is minutes of work
@@ -282,14 +299,14 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             # --- evaluate (train town, own episodes; the last batch's is the final one)
             # and checkpoint (a frame and a wall-clock cadence)
             if p.eval_due() and p.frames < cfg["total_frames"]:
-                metrics.update(p.evaluate(env, actor, cfg, att, collector))
+                metrics.update(p.evaluate(env, actor, cfg, att, collector, bar=bar))
             loggers.log(metrics, step=p.frames)
             if clock.due(p.frames):
                 checkpoint()
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
         checkpoint()
-        summary = final_summary(env, actor, loggers, cfg, p, att=att)
+        summary = final_summary(env, actor, loggers, cfg, p, att=att, bar=bar)
     finally:
         bar.close()
         collector.shutdown()
@@ -300,12 +317,17 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
 
 
 def clone_then_fit_critic(
-    learner: TD3Learner, rb, bc: dict[str, Any], updates: int
+    learner: TD3Learner, rb, bc: dict[str, Any], updates: int, *, tick=None
 ) -> tuple[int, dict[str, float]]:
     """The bc baseline's start: clone the scripted driver (:func:`bc_pretrain`), then fit
     the critics to the cloned policy before their gradients move the actor."""
     mse = bc_pretrain(
-        learner.loss, rb, updates=bc["updates"], lr=bc["lr"], batch_size=bc["batch_size"]
+        learner.loss,
+        rb,
+        updates=bc["updates"],
+        lr=bc["lr"],
+        batch_size=bc["batch_size"],
+        tick=tick,
     )
     updates, metrics = learner.update(rb, bc["critic_updates"], updates=updates, train_actor=False)
     log.info(
