@@ -241,7 +241,9 @@ def _curve_run(root: Path, name: str, returns: list[float]) -> Path:
     steps = [50 * (i + 1) for i in range(len(returns))]
     (sc / "episodes.csv").write_text("".join(f"{s},{10 * (i + 1)}\n" for i, s in enumerate(steps)))
     for metric, vals in (("return", returns), ("travelled", returns), ("success", returns)):
-        (sc / f"{metric}.csv").write_text("".join(f"{s},{v}\n" for s, v in zip(steps, vals)))
+        (sc / f"{metric}.csv").write_text(
+            "".join(f"{s},{v}\n" for s, v in zip(steps, vals, strict=True))
+        )
     return root / name
 
 

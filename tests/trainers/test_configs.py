@@ -272,5 +272,5 @@ def test_a_state_critic_reads_state_and_the_policy_pixels():
     actor, value = make_ppo_modules(cfg, SPEC)
     assert "state" not in actor.in_keys and "pixels" in actor.in_keys
     assert value.in_keys == ["state"]
-    with pytest.raises(ValueError, match="network.critic must be one of"):
+    with pytest.raises(ValueError, match=r"network\.critic must be one of"):
         load_config("td3", overrides=[("network.critic", "lidar")])
