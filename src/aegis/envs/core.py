@@ -291,6 +291,7 @@ class DrivingCore:
             "collision": float(hit),
             "idle": float(stopped),
             "gap": r_gap,
+            "speed": ego.speed,  # [m/s]: the authors' +v/8 per step (weight 0 in Eq. 1)
             "timeout": 0.0,  # set by step() when the time limit ends the episode
         }
         return StepInfo(ttc, gap, ego.speed, travelled, hit, goal, terms)

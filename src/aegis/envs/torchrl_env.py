@@ -32,7 +32,7 @@ from aegis.envs.core import (
 from aegis.envs.pixel_driver import PixelDriver
 from aegis.envs.scenarios import make_scenario
 
-REWARD_TERMS = ("goal", "collision", "idle", "gap", "timeout")
+REWARD_TERMS = ("goal", "collision", "idle", "gap", "speed", "timeout")
 #: who labels ``expert_action`` (AegisEnv ``teacher``)
 TEACHERS = ("scripted", "seen", "pixels")
 

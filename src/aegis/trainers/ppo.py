@@ -46,6 +46,7 @@ from aegis.trainers.loop import (
     batch_metrics,
     final_again,
     final_summary,
+    phase,
     show_progress,
     switch_off_targets,
     value_metrics,
@@ -74,6 +75,7 @@ def ppo_epochs(
     max_grad_norm: float,
     demos=None,
     target_kl: float | None = None,
+    tick=None,
 ) -> tuple[int, dict, dict[str, float]]:
     """``epochs`` passes over ``batch`` (advantages already in it) in shuffled minibatches
     of ``minibatch`` (TorchRL's ``SamplerWithoutReplacement``): one clipped step of the sum
@@ -84,7 +86,7 @@ def ppo_epochs(
     (nested under ``"demo"`` in each minibatch). ``target_kl``: the batch's updates stop at
     the first minibatch whose approximate KL from the collecting policy exceeds 1.5 ×
     ``target_kl`` (Stable-Baselines3's early stop; that minibatch takes no step); None = all
-    epochs."""
+    epochs. ``tick(done, total)`` is called after every update."""
     rb = ReplayBuffer(
         storage=LazyTensorStorage(batch.numel()),
         sampler=SamplerWithoutReplacement(),
@@ -109,6 +111,8 @@ def ppo_epochs(
         opt.step()
         loss.step()
         n += 1
+        if tick is not None:
+            tick(n, epochs * -(-batch.numel() // minibatch))
     return n, out, {k: sum(v) / len(v) for k, v in seen.items()}
 
 
@@ -180,7 +184,8 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         total_frames=remaining,
         auto_register_policy_transforms=True,
     )
-    loggers = Loggers(cfg, run, resumed_at=None if ck is None else p.frames)
+    # a resume without a checkpoint starts at frame 0: the killed run's rows all go
+    loggers = Loggers(cfg, run, resumed_at=None if not resume else -1 if ck is None else p.frames)
     bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
     try:
         for batch in collector:
@@ -200,16 +205,18 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 metrics["train/expert_driven"] = 1.0
                 warm.step(n)
             else:
-                k, out, means = ppo_epochs(
-                    loss,
-                    opt,
-                    batch,
-                    epochs=o["epochs"],
-                    minibatch=o["minibatch"],
-                    max_grad_norm=o["max_grad_norm"],
-                    demos=demos if loss.demo_bc > 0 else None,
-                    target_kl=o.get("target_kl"),
-                )
+                with phase(bar, "update") as tick:
+                    k, out, means = ppo_epochs(
+                        loss,
+                        opt,
+                        batch,
+                        epochs=o["epochs"],
+                        minibatch=o["minibatch"],
+                        max_grad_norm=o["max_grad_norm"],
+                        demos=demos if loss.demo_bc > 0 else None,
+                        target_kl=o.get("target_kl"),
+                        tick=tick,
+                    )
                 p.updates += k
                 metrics = {f"losses/{t}": float(out[t].detach()) for t in _TERMS}
                 metrics["losses/demo_mse"] = float(out["demo_mse"])
@@ -235,11 +242,12 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
             if p.eval_due() and p.frames < cfg["total_frames"]:
                 metrics.update(p.evaluate(env, actor, cfg, att, collector, bar=bar))
             loggers.log(metrics, step=p.frames)
-            save_checkpoint(
-                run,
-                {"loss": loss.state_dict(), "opt": opt.state_dict(), **p.state_dict()},
-                replay=demos,
-            )
+            with phase(bar, "checkpoint"):
+                save_checkpoint(
+                    run,
+                    {"loss": loss.state_dict(), "opt": opt.state_dict(), **p.state_dict()},
+                    replay=demos,
+                )
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
             apply_scale_schedule(head, cfg, p.frames)  # the next batch's std

@@ -226,11 +226,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     bc_done = not pretrain
     ck = resume_checkpoint(run, resume)
     if ck is not None:
-        restored("the learner", learner.load_state_dict, ck)
-        restored("the exploration state", explore.load_state_dict, ck["explore"])
-        if "replay_dir" in ck:
-            restored(f"the replay buffer {ck['replay_dir']!r}", rb.loads, run / ck["replay_dir"])
-        restored("the run's progress", p.load_state_dict, ck)
+        restore(ck, run, learner=learner, explore=explore, rb=rb, progress=p)
         bc_done = ck.get("bc_done", bc_done)
     remaining = p.remaining(cfg["total_frames"], col["frames_per_batch"])
     if remaining == 0:  # killed in (or after) the final evaluation: redo it
@@ -247,21 +243,48 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         else max(col["init_random_frames"] - p.frames, 0),
         auto_register_policy_transforms=True,
     )
-    loggers = Loggers(cfg, run, resumed_at=None if ck is None else p.frames)
+    # a checkpoint that owes its batch's updates was written before that batch was logged
+    owed = 0 if ck is None else int(ck.get("owed_updates", 0))
+    # (a resume without a checkpoint starts at frame 0: the killed run's rows all go)
+    loggers = Loggers(
+        cfg, run, resumed_at=None if not resume else -1 if ck is None else p.frames - bool(owed)
+    )
     ckc = cfg["checkpoint"]
     clock = CheckpointClock(
         every_frames=ckc["every_frames"], every_minutes=ckc["every_minutes"], frames=p.frames
     )
 
-    def checkpoint() -> None:
+    def checkpoint(owed: int = 0) -> None:
+        """``owed``: updates of the batch just collected still to do (a checkpoint between
+        collecting a batch and learning from it); a resumed run does them first."""
         state = {**learner.state_dict(), **p.state_dict()}
-        state.update(explore=explore.state_dict(), bc_done=bc_done)
+        state.update(explore=explore.state_dict(), bc_done=bc_done, owed_updates=owed)
         with phase(bar, "checkpoint"):
             save_checkpoint(run, state, rb if ckc["replay"] else None)
         clock.saved(p.frames)
 
+    def learn_from_replay(n_up: int) -> dict[str, float]:
+        """``n_up`` updates (the clone first, once, for the bc baseline); their metrics."""
+        nonlocal bc_done
+        metrics: dict[str, float] = {}
+        t0 = time.perf_counter()
+        if not bc_done:
+            with phase(bar, "behaviour cloning") as tick:
+                p.updates, m = clone_then_fit_critic(learner, rb, cfg["bc"], p.updates, tick=tick)
+            metrics.update(m)
+            bc_done = True
+            checkpoint(owed=n_up)  # the clone is minutes of work
+        p.updates, m = learner.update(rb, n_up, updates=p.updates)
+        metrics.update(m)
+        p.timers["update"] += time.perf_counter() - t0
+        return metrics
+
     bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
+    if p.frames < col["init_random_frames"]:
+        log.info("warm-up: %d frames (%s)", col["init_random_frames"], col["warmup"])
     try:
+        if owed:  # killed between collecting a batch and learning from it
+            loggers.log(learn_from_replay(owed), step=p.frames)
         for batch in collector:
             # --- collect: store the batch (n-step returns: "next" becomes the observation
             # n decisions ahead, the reward their discounted sum)
@@ -273,24 +296,11 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 m.step(n)
             learner.episodes_ended(p.stats.update(batch))
             # --- update (behaviour cloning first, once, for the bc baseline)
-            metrics: dict[str, float] = {}
-            t0 = time.perf_counter()
-            warm_done = p.frames >= col["init_random_frames"] > p.frames - n
-            if warm_done and col["init_random_frames"] > 0:
-                checkpoint()  # the warm-up's frames are safe before the first update
-            if p.frames >= col["init_random_frames"] and len(rb) >= rb.batch_size:
-                if not bc_done:
-                    with phase(bar, "behaviour cloning") as tick:
-                        p.updates, m = clone_then_fit_critic(
-                            learner, rb, cfg["bc"], p.updates, tick=tick
-                        )
-                    metrics.update(m)
-                    bc_done = True
-                    checkpoint()  # the clone is minutes of work
-                n_up = max(1, int(n * o["utd_ratio"]))
-                p.updates, m = learner.update(rb, n_up, updates=p.updates)
-                metrics.update(m)
-            p.timers["update"] += time.perf_counter() - t0
+            ready = p.frames >= col["init_random_frames"] and len(rb) >= rb.batch_size
+            n_up = max(1, int(n * o["utd_ratio"])) if ready else 0
+            if p.frames >= col["init_random_frames"] > p.frames - n:
+                checkpoint(owed=n_up)  # the warm-up's frames are safe before the first update
+            metrics = learn_from_replay(n_up) if n_up else {}
             switch_off_targets(att, loss, cfg)
             metrics.update(batch_metrics(p.stats, updates=p.updates, timers=p.timers, att=att))
             metrics.update(action_metrics(batch))
@@ -314,6 +324,15 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
         if not env.is_closed:
             env.close()
     return {"run_dir": str(run), **summary}
+
+
+def restore(ck: dict[str, Any], run, *, learner, explore, rb, progress) -> None:
+    """A TD3 run's state from its checkpoint ``ck`` (each part named if it fails)."""
+    restored("the learner", learner.load_state_dict, ck)
+    restored("the exploration state", explore.load_state_dict, ck["explore"])
+    if "replay_dir" in ck:
+        restored(f"the replay buffer {ck['replay_dir']!r}", rb.loads, run / ck["replay_dir"])
+    restored("the run's progress", progress.load_state_dict, ck)
 
 
 def clone_then_fit_critic(
