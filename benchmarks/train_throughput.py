@@ -30,6 +30,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.objectives import SoftUpdate, TD3Loss
 
+from aegis.envs.core import STATE_SIZE
 from aegis.trainers.config import load_config
 from aegis.trainers.factories import (
     make_ppo_loss,
@@ -46,6 +47,7 @@ def _batch(b: int) -> TensorDict:
     return TensorDict(
         {
             "pixels": px,
+            "state": torch.randn(b, STATE_SIZE),
             "action": torch.rand(b, 1) * 2 - 1,
             "ttc": torch.rand(b, 1) * 5,
             # the recipe's demonstration term rates the scripted driver's label too
@@ -53,6 +55,7 @@ def _batch(b: int) -> TensorDict:
             "demo": torch.ones(b, 1, dtype=torch.bool),
             "next": {
                 "pixels": torch.randint(0, 28, (b, 3, 45, 80), dtype=torch.uint8),
+                "state": torch.randn(b, STATE_SIZE),
                 "reward": torch.randn(b, 1),
                 "done": torch.zeros(b, 1, dtype=torch.bool),
                 "terminated": torch.zeros(b, 1, dtype=torch.bool),
@@ -69,19 +72,19 @@ def updates_per_second(
     optimised: bool = True,
     compile_: bool = False,
     method: str = "vanilla",
+    recipe: str = "imitation",
+    batch: int = 16,
 ) -> float:
     """TD3 updates/s; ``method`` aegis / cam keeps the guidance term on for every update
-    (AEGIS: a target map in the batch; CAM: Grad-CAM of the actor's encoder each update)."""
+    (AEGIS: a target map in the batch; CAM: Grad-CAM of the actor's encoder each update).
+    ``recipe``: the networks of the shipped left-turn YAML of that recipe (``reward``: the
+    critic on the privileged state, the actor every ``loss.policy_delay``-th update)."""
     torch.set_num_threads(threads)
-    cfg = load_config(
-        "td3",
-        scenario="left_turn",
-        overrides=[
-            ("method", method),
-            ("network.shared_critic_encoder", str(optimised)),
-            ("loss.guidance_updates", "1000000000"),
-        ],
-    )
+    over = [("method", method), ("loss.guidance_updates", "1000000000")]
+    if recipe == "imitation":
+        over.append(("network.shared_critic_encoder", str(optimised)))
+    cfg = load_config("td3", scenario="left_turn", recipe=recipe, overrides=over)
+    delay = cfg["loss"]["policy_delay"]
     spec = Bounded(-1.0, 1.0, (1,))
     actor, critic, _ = make_td3_modules(cfg, spec)
     if not optimised:  # the actor's encoder back to contiguous memory
@@ -98,19 +101,22 @@ def updates_per_second(
     fused = True if optimised else None  # the trainer uses fused Adam
     oa = torch.optim.Adam(pa, 5e-4, fused=fused)
     oc = torch.optim.Adam(pc, 2e-4, fused=fused)
-    td = _batch(16)
+    td = _batch(batch)
     if method == "aegis":
-        td["human_attention"] = torch.rand(16, *actor.module.encoder.grid)
+        td["human_attention"] = torch.rand(batch, *actor.module.encoder.grid)
+    count = [0]
 
     def one() -> None:
         lq, _ = loss.value_loss(td)
         oc.zero_grad(set_to_none=True)
         lq.backward()
         oc.step()
-        la, _ = loss.actor_loss(td) if optimised else TD3Loss.actor_loss(loss, td)
-        oa.zero_grad(set_to_none=True)
-        la.backward()
-        oa.step()
+        if count[0] % delay == 0:
+            la, _ = loss.actor_loss(td) if optimised else TD3Loss.actor_loss(loss, td)
+            oa.zero_grad(set_to_none=True)
+            la.backward()
+            oa.step()
+        count[0] += 1
         upd.step()
 
     for _ in range(5 if not compile_ else 10):
@@ -133,6 +139,7 @@ def ppo_seconds_per_minibatch(
     cfg = load_config(
         "ppo",
         scenario="dos1",
+        recipe="imitation",
         overrides=[("method", "vanilla"), ("network.class_encoding", encoding)],
     )
     spec = Bounded(-1.0, 1.0, (1,))
@@ -213,43 +220,58 @@ def main() -> None:
         "--method", default="aegis", help="aegis (with the attention transform) or vanilla"
     )
     args = p.parse_args()
+    rb = load_config("td3", scenario="left_turn")  # the shipped (reward) recipe
+    big, delay = rb["replay_buffer"]["batch_size"], rb["loss"]["policy_delay"]
     rows = [
         (
             "naive (2 vmapped critics), 1 thread",
+            16,
             updates_per_second(1, args.updates, optimised=False),
         ),
         (
             "naive (2 vmapped critics), 2 threads",
+            16,
             updates_per_second(2, args.updates, optimised=False),
         ),
-        ("optimised (shared twin encoder), 1 thread", updates_per_second(1, args.updates)),
-        ("optimised (shared twin encoder), 2 threads", updates_per_second(2, args.updates)),
+        ("optimised (shared twin encoder), 1 thread", 16, updates_per_second(1, args.updates)),
+        ("optimised (shared twin encoder), 2 threads", 16, updates_per_second(2, args.updates)),
+    ]
+    rows += [
+        (
+            f"reward recipe (state critic, delay {delay}), {t} thr",
+            big,
+            updates_per_second(t, args.updates, recipe="reward", batch=big),
+        )
+        for t in (1, 2)
     ]
     if args.compile:
         rows.append(
             (
                 "optimised + torch.compile, 2 threads",
+                16,
                 updates_per_second(2, args.updates, compile_=True),
             )
         )
     guided = [
         (
             "guidance on, AEGIS target (in the batch), 2 thr",
+            16,
             updates_per_second(2, args.updates, method="aegis"),
         ),
         (
             "guidance on, CAM target (Grad-CAM), 2 threads",
+            16,
             updates_per_second(2, args.updates, method="cam"),
         ),
     ]
     rows += guided
-    base = rows[0][1]
-    print(f"\nguided-TD3 gradient updates at batch 16 (reference: {PAPER_NAIVE})\n")
-    print(f"{'':48s} {'updates/s':>10s} {'vs naive 1 thread':>18s}")
-    for name, r in rows:
-        print(f"{name:48s} {r:10.1f} {r / base:18.2f}")
-    print(f"CAM-guided update time / AEGIS-guided: {guided[0][1] / guided[1][1]:.2f}×")
-    cfg = load_config("ppo", scenario="dos1")
+    base = rows[0][1] * rows[0][2]
+    print(f"\nguided-TD3 gradient updates (reference: {PAPER_NAIVE})\n")
+    print(f"{'':48s} {'batch':>5s} {'updates/s':>10s} {'samples/s':>10s} {'vs naive':>9s}")
+    for name, b, r in rows:
+        print(f"{name:48s} {b:5d} {r:10.1f} {r * b:10.0f} {r * b / base:9.2f}")
+    print(f"CAM-guided update time / AEGIS-guided: {guided[0][2] / guided[1][2]:.2f}×")
+    cfg = load_config("ppo", scenario="dos1", recipe="imitation")
     o, total = cfg["optim"], cfg["total_frames"]
     per_run = total * o["epochs"] / o["minibatch"]
     print(

@@ -284,6 +284,26 @@ def test_waiting_behind_a_stopped_lead_is_not_a_time_gap_penalty():
     assert following_reward(1.0, 0.0, **kw) == -10.0
     assert following_reward(2.0 + 1.5 * 8.0, 8.0, **kw) == pytest.approx(1.5)
     assert following_reward(2.0 + 4.0 * 8.0, 8.0, **kw) == pytest.approx(-4.0)
+    # gap_stopped: lagging — stopped behind a lead that drives on is lagging (Eq. 2, T → ∞)
+    assert following_reward(6.0, 0.0, **kw, lead_speed=5.0) == 0.0  # the default reading
+    assert following_reward(6.0, 0.0, **kw, lead_speed=5.0, lagging=True) == -10.0
+    assert following_reward(6.0, 0.0, **kw, lead_speed=0.0, lagging=True) == 0.0  # waiting
+
+
+def test_timeout_and_speed_are_named_terms_off_in_eq_1(core_factory):
+    """The authors' extra terms are named reward terms with weight 0 in the printed Eq. 1:
+    ``speed`` (m/s each step) and ``timeout`` (1 when the time limit ends the episode)."""
+    core = core_factory("left_turn", town="train", action_repeat=4)
+    _, info = core.reset(0)
+    assert info["reward_terms"]["timeout"] == 0.0
+    for _ in range(200):
+        _, reward, term, trunc, info = core.step(-1.0)  # wait out the time limit
+        if term or trunc:
+            break
+    assert trunc and info["reward_terms"]["timeout"] == 1.0
+    assert core.cfg["reward"]["timeout"] == 0.0 and core.cfg["reward"]["speed"] == 0.0
+    idle = core.cfg["reward"]["idle"] * info["reward_terms"]["idle"]
+    assert reward == pytest.approx(idle)  # nothing for the timeout in Eq. 1
 
 
 @pytest.mark.parametrize("name", ["left_turn", "dos3"])

@@ -101,3 +101,36 @@ def test_seen_teacher_labels_with_the_camera_only_driver_and_leaves_the_frames_a
         env.close()
     assert torch.equal(p["pixels"], r["pixels"])
     assert ((p["expert_action"] - r["expert_action"]).abs() > 0.05).any()
+
+
+def test_privileged_state_lists_the_ego_and_the_nearest_actors():
+    """``state=True``: the critic-only state — ego speed, progress, time left, then the
+    nearest actors in the ego's frame; the oncoming cars of the left turn come towards the
+    ego (negative forward velocity) and the episode's progress grows from 0."""
+    from aegis.envs.core import STATE_ACTORS, STATE_SIZE
+
+    env = AegisEnv("left_turn", state=True, action_repeat=4)
+    try:
+        check_env_specs(env)
+        env.set_seed(1)
+        r = env.rollout(12, _policy)
+        s = r["next", "state"]
+        assert s.shape == (12, STATE_SIZE) and torch.isfinite(s).all()
+        assert r["state"][0, 1] == 0.0 and (s[1:, 1] > s[:-1, 1]).all()  # progress
+        assert (s[:, 2] < 1.0).all() and (s[1:, 2] < s[:-1, 2]).all()  # time left
+        torch.testing.assert_close(s[:, 0], r["next", "ego_speed"][:, 0] / 10.0)
+        actors = s[:, 5:].reshape(12, STATE_ACTORS, 6)
+        present = actors[..., 0] == 1.0
+        assert present.any()
+        dist = actors[..., 1:3].norm(dim=-1)
+        # nearest first, absent slots after the present ones and zero
+        assert (dist[:, 1:][present[:, 1:]] >= dist[:, :-1][present[:, 1:]] - 1e-6).all()
+        assert (actors[~present] == 0).all()
+        assert (actors[..., 3][present] < 0).any()  # oncoming traffic
+    finally:
+        env.close()
+    env = AegisEnv("left_turn")
+    try:
+        assert "state" not in env.observation_spec.keys()
+    finally:
+        env.close()

@@ -47,7 +47,15 @@ def gap_reward(t_gap: float) -> float:
     return float(max(-t_gap, -10.0))
 
 
-def following_reward(gap: float, speed: float, *, standstill: float, stop_speed: float) -> float:
+def following_reward(
+    gap: float,
+    speed: float,
+    *,
+    standstill: float,
+    stop_speed: float,
+    lead_speed: float = 0.0,
+    lagging: bool = False,
+) -> float:
     """Our reading of paper Eq. 2 for a bumper ``gap`` [m] at ego ``speed`` [m/s].
 
     The time gap is the time the ego needs to close the gap down to a ``standstill``
@@ -55,9 +63,13 @@ def following_reward(gap: float, speed: float, *, standstill: float, stop_speed:
     (below ``stop_speed``) has no time gap: waiting at least ``standstill`` behind a stopped
     lead scores 0, closer −10. (Read literally, ``gap / speed`` → ∞ gives −10 per step to an
     ego that waits safely behind a stopped lead, which makes a −100 crash cheaper than ten
-    steps of waiting.)
+    steps of waiting.) ``lagging``: a stopped ego behind a lead that moves (``lead_speed`` ≥
+    ``stop_speed``) is lagging, not waiting: Eq. 2's time gap → ∞, −10 (the ``gap_stopped:
+    lagging`` reading; by default it scores 0 too, and stopping is a refuge from the gap term).
     """
     if speed < stop_speed:
+        if lagging and lead_speed >= stop_speed:
+            return -10.0
         return 0.0 if gap >= standstill else -10.0
     return gap_reward(max(gap - standstill, 0.0) / speed)
 
@@ -119,6 +131,10 @@ class DrivingCore:
         self.action_repeat = action_repeat
         self.scenario = scenario
         self.cfg = scenario.config
+        if self.cfg["gap_stopped"] not in ("zero", "lagging"):
+            raise ValueError(
+                f"gap_stopped must be 'zero' or 'lagging', got {self.cfg['gap_stopped']!r}"
+            )
         self.sim = SumoSession(
             scenario.files,
             step_length=self.cfg["step_length"],
@@ -278,13 +294,16 @@ class DrivingCore:
             travelled >= gd if gd is not None else self._s_ego >= self.scenario.goal_s()
         )
         stopped = ego.speed < self.cfg["stop_speed"]
-        r_gap = 0.0
+        lagging = self.cfg["gap_stopped"] == "lagging"
+        r_gap = -10.0 if lagging else 0.0  # no lead within range: lost it, or lagging
         if gap < DISTANCE_MAX:
             r_gap = following_reward(
                 gap,
                 ego.speed,
                 standstill=self.cfg["standstill_gap"],
                 stop_speed=self.cfg["stop_speed"],
+                lead_speed=ego.speed - closing,
+                lagging=lagging,
             )
         terms = {
             "goal": float(goal),

@@ -17,6 +17,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from torchrl.modules import AdditiveGaussianModule
 
 
 class ExpertWarmup(TensorDictModuleBase):
@@ -110,3 +111,34 @@ class ConstantWarmup(ExpertWarmup):
             noisy = self.value + self.sigma * torch.randn_like(action)
             tensordict.set(self.action_key, noisy.clamp(-1.0, 1.0))
         return tensordict
+
+
+class AccelerationGaussianModule(AdditiveGaussianModule):
+    """TorchRL's annealed additive Gaussian exploration, with the noise added to the
+    *acceleration* the action commands instead of to the action.
+
+    The action maps to an acceleration asymmetrically — ``a · throttle`` for ``a ≥ 0``,
+    ``a · brake`` below (3 and 8 m/s² here) — so N(0, σ²) noise on the action is, on
+    average, a brake (σ = 0.5 around a = 0: −1 m/s²), and an exploring ego that should
+    wander slows down and stops. Here ``a`` becomes its acceleration, N(0, (σ·throttle)²)
+    is added, and the sum maps back (clipped to the action spec): mean-zero in
+    acceleration, the same spread as action noise for throttle.
+
+    Args:
+        throttle, brake: the accelerations of ``a = +1`` and ``a = −1`` [m/s², positive].
+        **kwargs: :class:`~torchrl.modules.AdditiveGaussianModule` arguments.
+    """
+
+    def __init__(self, *, throttle: float, brake: float, **kwargs) -> None:
+        if not (throttle > 0 and brake > 0):
+            raise ValueError(f"throttle and brake must be > 0, got {throttle!r}, {brake!r}")
+        super().__init__(**kwargs)
+        self.throttle, self.brake = float(throttle), float(brake)
+
+    def _add_noise(self, action: torch.Tensor) -> torch.Tensor:
+        if self._spec is None:
+            raise RuntimeError("spec has not been set: pass spec= at construction")
+        acc = torch.where(action >= 0, action * self.throttle, action * self.brake)
+        acc = acc + torch.randn_like(acc) * self.sigma * self.throttle
+        out = torch.where(acc >= 0, acc / self.throttle, acc / self.brake)
+        return self.spec[self.action_key].project(out)

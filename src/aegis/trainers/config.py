@@ -83,7 +83,15 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         # backup through the target critic — too slow for ~100-step episodes in 30 minutes
         "tau": 0.005,
     },
-    "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 20_000},
+    # space: action = N(0, σ²) added to the action (TorchRL's AdditiveGaussianModule);
+    # acceleration = added to the acceleration it commands, in throttle units (mean zero in
+    # acceleration: aegis.models.exploration.AccelerationGaussianModule)
+    "exploration": {
+        "sigma_init": 0.5,
+        "sigma_end": 0.05,
+        "annealing_frames": 20_000,
+        "space": "action",
+    },
     # behaviour-cloning start: the actor is fitted (MSE) to the scripted driver's actions on
     # the warm-up frames, the critic then fitted to it (critic_updates, counted as updates).
     # --method bc always does it and then runs plain TD3 (the paper's BC baseline, no
@@ -182,6 +190,8 @@ DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
 #: network.class_encoding values (factories.class_groups)
 CLASS_ENCODINGS = ("id", "groups")
 RECIPES = ("reward", "imitation")
+#: exploration.space values (TD3's exploration noise)
+NOISE_SPACES = ("action", "acceleration")
 #: network.critic values: what the critic (TD3) or the value head (PPO) reads
 CRITIC_INPUTS = ("pixels", "state")
 #: the shipped YAMLs (package data: a wheel install has them too)
@@ -328,6 +338,9 @@ def validate(cfg: dict[str, Any]) -> None:
                 "PPO's scripted warm-up fills the aggregated demonstrations: it needs "
                 f"loss.demo_replay > 0, got {cfg['loss']['demo_replay']!r}"
             )
+    space = cfg.get("exploration", {}).get("space", "action")
+    if space not in NOISE_SPACES:
+        raise ValueError(f"exploration.space must be one of {NOISE_SPACES}, got {space!r}")
     if cfg["network"]["critic"] not in CRITIC_INPUTS:
         raise ValueError(
             f"network.critic must be one of {CRITIC_INPUTS}, got {cfg['network']['critic']!r}"

@@ -18,6 +18,7 @@ from torchrl.objectives.value import GAE
 
 from aegis.envs.classes import CLASS_GROUPS
 from aegis.envs.core import STATE_SIZE
+from aegis.envs.scenarios import SCENARIOS
 from aegis.envs.torchrl_env import AegisEnv
 from aegis.losses import AttentionGuidanceLoss, CAMTarget, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
 from aegis.models import (
@@ -29,7 +30,7 @@ from aegis.models import (
     TwinQValueNet,
     mlp,
 )
-from aegis.models.exploration import ConstantWarmup, ExpertWarmup
+from aegis.models.exploration import AccelerationGaussianModule, ConstantWarmup, ExpertWarmup
 from aegis.models.policy import AttentionEncoder, grid_shape
 from aegis.trainers.replay import FrameStackReplay
 
@@ -161,15 +162,20 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
             out_keys=["state_action_value"],
         )
     x = cfg["exploration"]
-    explore = TensorDictSequential(
-        actor,
-        AdditiveGaussianModule(
-            spec=action_spec,
-            sigma_init=x["sigma_init"],
-            sigma_end=x["sigma_end"],
-            annealing_num_steps=x["annealing_frames"],
-        ),
-    )
+    noise = {
+        "spec": action_spec,
+        "sigma_init": x["sigma_init"],
+        "sigma_end": x["sigma_end"],
+        "annealing_num_steps": x["annealing_frames"],
+    }
+    if x["space"] == "acceleration":
+        ego = ego_limits(cfg)
+        noise_module = AccelerationGaussianModule(
+            throttle=ego["max_accel"], brake=ego["max_brake"], **noise
+        )
+    else:
+        noise_module = AdditiveGaussianModule(**noise)
+    explore = TensorDictSequential(actor, noise_module)
     c = cfg["collector"]
     if expert_warmup(cfg):
         explore.append(ExpertWarmup(frames=c["init_random_frames"], sigma=c["warmup_noise"]))
@@ -180,6 +186,14 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
             )
         )
     return actor, critic, explore
+
+
+def ego_limits(cfg: dict[str, Any]) -> dict[str, float]:
+    """The scenario's ego limits (``max_accel``, ``max_brake`` [m/s²], ``max_speed``) with the
+    run's ``env.scenario_config`` overrides."""
+    ego = dict(SCENARIOS[cfg["env"]["scenario"]].default_config()["ego"])
+    ego.update((cfg["env"].get("scenario_config") or {}).get("ego", {}))
+    return ego
 
 
 def make_ppo_warmup(cfg: dict[str, Any]) -> ExpertWarmup | None:

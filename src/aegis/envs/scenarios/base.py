@@ -126,6 +126,9 @@ class Scenario(ABC):
             "ego": {"max_accel": 3.0, "max_brake": 8.0, "max_speed": 15.0},  # [m/s², m/s]
             "stop_speed": 0.1,  # below this the ego counts as stopped [m/s]
             "standstill_gap": 2.0,  # [m] the time gap of the gap term counts beyond it
+            # the gap term of a stopped ego behind a moving lead: zero (our default reading)
+            # or lagging (Eq. 2 with T_gap → ∞: −10; so too with no lead within 100 m)
+            "gap_stopped": "zero",
             "goal_distance": None,  # [m] of ego travel; None → scenario goal point
         }
 
