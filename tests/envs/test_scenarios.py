@@ -212,8 +212,8 @@ def test_gap_reward_matches_paper_eq2():
 
 
 def test_unknown_config_key_raises():
-    with pytest.raises(ValueError, match=r"unknown config key 'reward\.speed'"):
-        make_scenario("left_turn", config={"reward": {"speed": 1.0}})
+    with pytest.raises(ValueError, match=r"unknown config key 'reward\.comfort'"):
+        make_scenario("left_turn", config={"reward": {"comfort": 1.0}})
 
 
 def _outcomes(core, policy, runs):

@@ -128,7 +128,12 @@ CFG = {
         "shared_critic_encoder": False,
     },
     "collector": {"warmup": "random", "init_random_frames": 0},
-    "exploration": {"sigma_init": 0.5, "sigma_end": 0.05, "annealing_frames": 100},
+    "exploration": {
+        "sigma_init": 0.5,
+        "sigma_end": 0.05,
+        "annealing_frames": 100,
+        "space": "action",
+    },
     "method": "aegis",
     "loss": {
         "alpha": 0.05,
