@@ -253,11 +253,11 @@ def test_speedup_is_vanillas_episodes_to_its_best_over_aegis_episodes_to_it(tmp_
     ramp = [-100.0 + 20 * i for i in range(11)]  # 100 at 110 episodes
     vanilla = [_curve_run(tmp_path, f"v{s}", [min(r, 60.0 + s) for r in ramp]) for s in range(3)]
     aegis = [_curve_run(tmp_path, f"a{s}", [min(r + 40, 90.0) for r in ramp]) for s in range(3)]
-    sp = speedup(aegis, vanilla, boot=200)
+    sp = speedup(aegis, vanilla, boot=200, step=10)
     # Vanilla's seed mean reaches its best, 61, at episode 100; AEGIS (ramp + 40) at 80
     assert sp["best"] == pytest.approx(61.0)
     assert sp["episodes_vanilla"] == 100 and sp["episodes_aegis"] == 80
     assert sp["ratio"] == pytest.approx(100 / 80)
     assert sp["low"] <= sp["ratio"] <= sp["high"]
     slow = [_curve_run(tmp_path, f"s{s}", [r - 300 for r in ramp]) for s in range(3)]
-    assert speedup(slow, vanilla, boot=50)["ratio"] == 0.0  # AEGIS never reaches it
+    assert speedup(slow, vanilla, boot=50, step=10)["ratio"] == 0.0  # AEGIS never reaches it

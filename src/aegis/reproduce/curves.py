@@ -94,11 +94,13 @@ def on_grid(runs: Sequence[Path], name: str, grid: np.ndarray) -> np.ndarray:
     return out
 
 
-def episode_grid(runs: Sequence[Path], *, step: float = 10.0) -> np.ndarray:
-    """Episode counts every ``step`` up to the fewest any of ``runs`` finished."""
+def episode_grid(runs: Sequence[Path], *, step: float | None = None) -> np.ndarray:
+    """Episode counts every ``step`` (default: ~50 points, at least 1 episode apart) from
+    the first episode count every run logged to the fewest any of ``runs`` finished."""
     ends = [episode_series(r, "return")[0] for r in runs]
     last = min((float(x[-1]) for x in ends if len(x)), default=0.0)
     first = max((float(x[0]) for x in ends if len(x)), default=0.0)
+    step = step or max(1.0, float(round(last / 50)))
     return np.arange(np.ceil(first / step) * step, last + 1e-9, step)
 
 
@@ -125,7 +127,7 @@ def speedup(
     *,
     boot: int = 2000,
     seed: int = 0,
-    step: float = 10.0,
+    step: float | None = None,
 ) -> dict[str, float]:
     """The paper's training-phase measure: Vanilla's best seed-mean training return (the
     maximum of its curve), the episodes Vanilla needs to reach it and the episodes AEGIS
