@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import io
 import math
 
@@ -118,33 +119,32 @@ def test_ttc_mse_by_hand_and_zero_weight():
     assert off.item() == 0.0 and off.grad_fn is None
 
 
-CFG = {
-    "env": {"scenario": "left_turn", "frames": 3, "town": "train", "case": None},
-    "network": {
-        "channels": [6, 16],
-        "d": 12,
-        "hidden": 64,
-        "critic": "pixels",
-        "shared_critic_encoder": False,
-    },
-    "collector": {"warmup": "random", "init_random_frames": 0},
-    "exploration": {
-        "sigma_init": 0.5,
-        "sigma_end": 0.05,
-        "annealing_frames": 100,
-        "space": "action",
-    },
-    "method": "aegis",
-    "loss": {
-        "alpha": 0.05,
-        "guidance_updates": 2,
-        "kl_direction": "human_machine",
-        "beta": 0.1,
-        "policy_noise": 0.2,
-        "noise_clip": 0.5,
-        "gamma": 0.95,
-    },
-}
+def _td3_cfg() -> dict:
+    """The TD3 defaults (the paper's networks: pixel critics, two of them), small and with
+    a 2-update guidance window."""
+    from aegis.trainers.config import TD3_DEFAULTS
+
+    cfg = copy.deepcopy(TD3_DEFAULTS)
+    cfg["network"].update(hidden=64, critic="pixels", shared_critic_encoder=False)
+    cfg["collector"]["init_random_frames"] = 0
+    cfg["exploration"]["annealing_frames"] = 100
+    cfg["loss"].update(guidance_updates=2, preact_l2=0.0)
+    return cfg
+
+
+CFG = _td3_cfg()
+
+
+def _ppo_cfg(**loss) -> dict:
+    """The PPO defaults (pixel value on a shared trunk), small, with ``loss`` overrides."""
+    from aegis.trainers.config import PPO_DEFAULTS
+
+    cfg = copy.deepcopy(PPO_DEFAULTS)
+    cfg["env"]["scenario"] = "left_turn"
+    cfg["env"]["case"] = None
+    cfg["network"].update(hidden=64, critic="pixels")
+    cfg["loss"].update(guidance_updates=2, **loss)
+    return cfg
 
 
 def _batch(b=4):
@@ -398,40 +398,15 @@ def test_cam_target_is_grad_cam_of_the_actor_encoder():
 def test_cam_method_runs_for_ppo():
     from aegis.trainers.factories import make_ppo_loss, make_ppo_modules
 
-    cfg = {
-        **CFG,
-        "method": "cam",
-        "algo": "ppo",
-        "loss": {
-            **CFG["loss"],
-            "clip": 0.2,
-            "entropy_coef": 0.0,
-            "value_coef": 0.5,
-            "gae_lambda": 0.95,
-        },
-    }
+    cfg = {**_ppo_cfg(), "method": "cam"}
     actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
     loss = make_ppo_loss(cfg, actor, critic)
     assert isinstance(loss.guidance.source, CAMTarget) and loss.guidance.source.out_key == "loc"
 
 
 def _ppo_demo_cfg(weight: float, form: str = "mean") -> dict:
-    return {
-        **CFG,
-        "method": "vanilla",
-        "algo": "ppo",
-        "loss": {
-            **CFG["loss"],
-            "alpha": 0.0,
-            "beta": 0.0,
-            "clip": 0.2,
-            "entropy_coef": 0.0,
-            "value_coef": 0.5,
-            "gae_lambda": 0.95,
-            "demo_bc": weight,
-            "demo_form": form,
-        },
-    }
+    cfg = _ppo_cfg(alpha=0.0, beta=0.0, demo_bc=weight, demo_form=form)
+    return {**cfg, "method": "vanilla"}
 
 
 def _ppo_demo_loss(weight: float, form: str = "mean"):

@@ -1,4 +1,6 @@
-"""``make_*`` factories: the only code that reads the config (TorchRL sota layout)."""
+"""``make_*`` factories: config → library objects (TorchRL sota layout). A config here is
+always a resolved one (``aegis.trainers.config.load_config``: every key present), so keys are
+read as ``cfg[...]``, with no fallbacks of their own to disagree with the defaults."""
 
 from __future__ import annotations
 
@@ -59,12 +61,12 @@ def make_env(
         e["scenario"],
         town=town or e["town"],
         case=e["case"] if case is None else case,
-        config=e.get("scenario_config") or None,
+        config=e["scenario_config"] or None,
         fixed_action=fixed_action,
         attention=cfg["method"] == "aegis" if attention is None else attention,
         expert=expert_labels(cfg),
-        teacher=e.get("teacher", "scripted"),
-        action_repeat=e.get("action_repeat", 1),
+        teacher=e["teacher"],
+        action_repeat=e["action_repeat"],
         state=privileged_critic(cfg),
     )
     return TransformedEnv(
@@ -85,7 +87,7 @@ def privileged_critic(cfg: dict[str, Any]) -> bool:
 def demo_weight(cfg: dict[str, Any]) -> float:
     """The demonstration term's weight; 0 for ``bc``, the paper's BC baseline (cloned, then
     plain RL without the term)."""
-    return 0.0 if cfg["method"] == "bc" else cfg["loss"].get("demo_bc", 0.0)
+    return 0.0 if cfg["method"] == "bc" else cfg["loss"]["demo_bc"]
 
 
 def expert_labels(cfg: dict[str, Any]) -> bool:
@@ -123,7 +125,7 @@ def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
         "n_cameras": n_cameras(cfg["env"]["scenario"]),
         "channels": tuple(n["channels"]),
         "d": n["d"],
-        "class_groups": class_groups(n.get("class_encoding", "id")),
+        "class_groups": class_groups(n["class_encoding"]),
     }
 
 
@@ -247,10 +249,10 @@ def make_td3_loss(cfg: dict[str, Any], actor, critic, action_spec) -> GuidedTD3L
         loss_function="l2",
         policy_noise=cfg["loss"]["policy_noise"],
         noise_clip=cfg["loss"]["noise_clip"],
-        preact_l2=cfg["loss"].get("preact_l2", 0.0),
+        preact_l2=cfg["loss"]["preact_l2"],
         demo_bc=demo_weight(cfg),
-        demo_q_filter=cfg["loss"].get("demo_q_filter", True),
-        demo_all=cfg["loss"].get("demo_all", False),
+        demo_q_filter=cfg["loss"]["demo_q_filter"],
+        demo_all=cfg["loss"]["demo_all"],
     )
     loss.make_value_estimator(gamma=cfg["loss"]["gamma"])
     return loss
@@ -263,8 +265,8 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
     (training only) and the trunk is the policy's alone."""
     enc, hidden = _encoder_kwargs(cfg), cfg["network"]["hidden"]
     n = cfg["network"]
-    speed = n.get("speed_input", False)
-    trunk = PPOTrunk(features=n.get("trunk_features", 0), speed=speed, **enc)
+    speed = n["speed_input"]
+    trunk = PPOTrunk(features=n["trunk_features"], speed=speed, **enc)
     common = TensorDictModule(
         trunk,
         in_keys=["pixels", "ego_speed"] if speed else ["pixels"],
@@ -274,9 +276,9 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
         PPOPolicyHead(
             trunk.out_features,
             hidden=hidden,
-            max_scale=n.get("max_scale"),
-            state_scale=n.get("state_scale", True),
-            fixed_scale=None if n.get("scale_schedule") is None else n["scale_schedule"][0],
+            max_scale=n["max_scale"],
+            state_scale=n["state_scale"],
+            fixed_scale=None if n["scale_schedule"] is None else n["scale_schedule"][0],
         ),
         in_keys=["features"],
         out_keys=["loc", "scale", "ttc_pred"],
@@ -317,9 +319,9 @@ def make_ppo_loss(
         critic_coeff=lc["value_coef"],
         normalize_advantage=True,
         demo_bc=demo_weight(cfg),
-        demo_form=lc.get("demo_form", "mean"),
-        demo_updates=lc.get("demo_updates"),
-        demo_brake_weight=lc.get("demo_brake_weight", 1.0),
+        demo_form=lc["demo_form"],
+        demo_updates=lc["demo_updates"],
+        demo_brake_weight=lc["demo_brake_weight"],
     )
     return loss
 
