@@ -7,4 +7,7 @@ env: {scenario: left_turn}
 network: {critic: state}  # the critic reads the simulator's state in training; the policy pixels
 replay_buffer: {batch_size: 64}
 optim: {utd_ratio: 0.5}  # an update every 2 decisions (DrQ-v2)
+# exploration noise on the commanded acceleration, not the action: mean-zero in acceleration
+# (on the action it brakes on average: brake 8 m/s², throttle 3)
+exploration: {space: acceleration}
 eval: {every_frames: 2000, episodes: 10}
