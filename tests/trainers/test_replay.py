@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -184,3 +186,27 @@ def test_loads_names_a_damaged_folder(tmp_path):
         rb.loads(tmp_path / "r")
     with pytest.raises(ValueError, match="missing or damaged"):
         rb.loads(tmp_path / "nothing")
+
+
+def test_buffer_memory_is_resident_from_the_first_extend():
+    """The storage's pages are written when it allocates, so RSS does not creep up while
+    the buffer fills (the soak's criterion)."""
+    status = Path("/proc/self/status")
+    if not status.exists():
+        pytest.skip("needs /proc")
+
+    def rss_mb() -> float:
+        line = next(x for x in status.read_text().splitlines() if x.startswith("VmRSS:"))
+        return int(line.split()[1]) / 1024
+
+    px = torch.ones(3, 1, 100, 100, dtype=torch.uint8)
+    batch = TensorDict(
+        {"pixels": px, "step_count": torch.arange(3)[:, None], ("next", "pixels"): px.clone()},
+        [3],
+    )
+    before = rss_mb()
+    rb = FrameStackReplay(size=8_000, batch_size=2, frames=1)  # 8,000 × 20 kB = 160 MB
+    rb.extend(batch)
+    grown = rss_mb() - before
+    assert grown > 120, f"RSS grew {grown:.0f} MB at the first extend, expected ~160"
+    assert len(rb) == 3 and int(rb.sample()["pixels"].min()) == 1

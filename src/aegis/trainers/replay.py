@@ -165,5 +165,21 @@ class FrameStackReplay:
         )
 
 
+class ReservedTensorStorage(LazyTensorStorage):
+    """A ``LazyTensorStorage`` that writes zeros over its whole capacity when it allocates
+    (at the first ``extend``, or at ``loads``).
+
+    ``LazyTensorStorage`` allocates with ``torch.empty``, whose pages the OS maps only when
+    they are first written, so a run's resident memory grows while the buffer fills (a
+    38,400-entry left-turn buffer is ~300 MB, filled over the first ~40 min of a run) and a
+    machine short of memory fails hours in. Touched at allocation, the buffer's memory is
+    resident from the first update on, and a growing RSS after that is a leak.
+    """
+
+    def _init(self, data) -> None:
+        super()._init(data)
+        self._storage.zero_()
+
+
 def _buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)
+    return TensorDictReplayBuffer(storage=ReservedTensorStorage(size), batch_size=batch_size)
