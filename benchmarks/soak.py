@@ -1,6 +1,7 @@
 """Hours of training: does a run's memory, file count or disk use grow?
 
     python benchmarks/soak.py [--minutes 60] [--every 5] [--scenario left_turn] [--algo td3]
+        [-- TRAINER OVERRIDES, e.g. --threads=1]
 
 Starts a training run (the shipped recipe, a budget it will not reach) in a fresh run
 directory and, every ``--every`` minutes, prints the trainer's resident memory (RSS, with its
@@ -66,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--algo", default="td3", choices=("td3", "ppo"))
     p.add_argument("--scenario", default="left_turn")
     p.add_argument("--run-dir", type=Path, default=None)
+    p.add_argument("overrides", nargs="*", help="passed to the trainer (after --)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     run = args.run_dir or Path(tempfile.mkdtemp(prefix="soak-")) / "run"
@@ -75,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         f"aegis.trainers.{args.algo}",
         *("--scenario", args.scenario, "--total-frames", "100000000", "--run-dir", str(run)),
         "--logger.backend=none",
+        *args.overrides,
     ]
     env = {**os.environ, "WANDB_MODE": "disabled", "RL_WARNINGS": "False"}
     proc = subprocess.Popen(

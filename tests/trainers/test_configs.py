@@ -118,6 +118,13 @@ def test_overrides_are_typed_and_validated():
     with pytest.raises(ValueError, match="target_kl"):
         load_config("ppo", overrides=[("optim.target_kl", "0")])
     assert load_config("ppo", overrides=[("optim.target_kl", "0.02")])["optim"]["target_kl"] == 0.02
+    with pytest.raises(ValueError, match=r"collector.workers must be an integer >= 1, got 0"):
+        load_config("ppo", overrides=[("collector.workers", "0")])
+    with pytest.raises(ValueError, match=r"is for the PPO trainer.*'td3'"):
+        load_config("td3", overrides=[("collector.workers", "2")])
+    with pytest.raises(ValueError, match=r"multiple of collector.workers"):
+        load_config("ppo", overrides=[("collector.workers", "3")])
+    assert load_config("ppo", overrides=[("collector.workers", "2")])["collector"]["workers"] == 2
 
 
 def test_vanilla_forces_alpha_zero():

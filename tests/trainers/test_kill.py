@@ -122,3 +122,71 @@ def test_ppo_killed_in_every_phase_finishes_right(tmp_path):
     ]
     _kill_and_resume(args, moments)
     _check_finished(run, frames=256, updates=8)  # 4 batches × 2 minibatches
+
+
+def _spawned_workers(pid: int) -> list[int]:
+    """The ParallelEnv worker processes among ``pid``'s children (spawned: their command
+    line runs ``multiprocessing.spawn``; the resource tracker is another child)."""
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    kids = []
+    for k in map(int, out.split()):
+        try:
+            cmd = Path(f"/proc/{k}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"multiprocessing.spawn" in cmd:
+            kids.append(k)
+    return kids
+
+
+def test_ppo_stops_cleanly_when_a_collector_worker_dies_and_resumes(tmp_path):
+    """Two env worker processes (``collector.workers=2``); one is SIGKILLed while the second
+    batch is collected: the trainer stops within a minute with one line naming the worker and
+    the last checkpoint (exit 3) — no hang — and ``--resume`` finishes the run."""
+    run = tmp_path / "ppo_workers"
+    args = [
+        *("aegis.trainers.ppo", "--scenario", "dos2", "--method", "aegis"),
+        *("--total-frames", "192", "--run-dir", str(run), *FAST),
+        *("--collector.frames_per_batch=64", "--optim.epochs=1", "--optim.minibatch=32"),
+        *("--eval.every_frames=1000", "--eval.test_town=false", "--collector.workers=2"),
+    ]
+    p = subprocess.Popen(
+        [sys.executable, "-m", *args],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    lines: list[str] = []
+    killed: list[int] = []
+
+    def watch() -> None:
+        for line in p.stderr:
+            lines.append(line)
+            if "phase done: checkpoint" in line and not killed:
+                workers = _spawned_workers(p.pid)
+                assert len(workers) == 2, workers
+                os.kill(workers[-1], signal.SIGKILL)  # during the second batch's collection
+                killed.append(workers[-1])
+
+    t = threading.Thread(target=watch)
+    t.start()
+    try:
+        p.wait(timeout=300)  # the first batch's collection and update take ~30 s here
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        t.join()
+    log = "".join(lines)
+    assert killed, log[-3000:]
+    assert p.returncode == 3, log[-3000:]
+    errors = [ln for ln in lines if ln.startswith("ERROR")]
+    assert len(errors) == 1, errors
+    assert "collector worker" in errors[0] and "died" in errors[0], errors[0]
+    assert f"frame 64 in {str(run / 'checkpoint.pt')!r}" in errors[0], errors[0]
+    assert "Traceback" not in log, log[-3000:]
+    _run_until([*args, "--resume"], None)
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert ck["frames"] == 192 and ck["updates"] == 6
+    assert_one_row_per_step(run)

@@ -152,3 +152,43 @@ def test_checkpoint_clock_frames_or_minutes(monkeypatch):
     assert not c.due(999) and c.due(1000)
     with pytest.raises(ValueError, match="every_minutes must be > 0"):
         CheckpointClock(every_frames=10, every_minutes=0)
+
+
+def test_a_dead_collector_worker_is_one_line_naming_it_and_the_last_checkpoint(tmp_path):
+    from types import SimpleNamespace
+
+    from aegis.trainers.common import WorkerDied
+    from aegis.trainers.loop import watch_workers
+
+    def collector(err):
+        yield "batch"
+        raise err
+
+    progress = SimpleNamespace(saved_at=64)
+    it = watch_workers(
+        collector(RuntimeError("Cannot proceed, worker 1 dead.")), run=tmp_path, progress=progress
+    )
+    assert next(it) == "batch"
+    with pytest.raises(WorkerDied, match=r"worker 1 died.*frame 64 in .*checkpoint\.pt"):
+        next(it)
+    progress.saved_at = None
+    it = watch_workers(
+        collector(RuntimeError("Cannot proceed, worker 0 dead.")), run=tmp_path, progress=progress
+    )
+    next(it)
+    with pytest.raises(WorkerDied, match=r"worker 0 died.*last checkpoint: none yet"):
+        next(it)
+    it = watch_workers(
+        collector(RuntimeError("At least one process failed: worker 1 (exit code -9). Check")),
+        run=tmp_path,
+        progress=progress,
+    )
+    next(it)
+    with pytest.raises(WorkerDied, match=r"worker 1 died.*exit code -9"):
+        next(it)
+    other = watch_workers(
+        collector(RuntimeError("shape mismatch")), run=tmp_path, progress=progress
+    )
+    next(other)
+    with pytest.raises(RuntimeError, match="shape mismatch"):
+        next(other)

@@ -67,6 +67,30 @@ def test_a_cut_episode_does_not_leak_into_the_next_return():
     assert stats.summary()["return"] == 3.0
 
 
+def test_envs_side_by_side_keep_their_own_returns():
+    """An ``(N, T)`` batch from a ParallelEnv: each row's episodes sum that row's rewards."""
+    from tensordict import TensorDict
+
+    from aegis.trainers.loop import EpisodeStats
+
+    def batch(rewards, dones):
+        shape = (len(rewards), len(rewards[0]), 1)
+        nxt = {
+            "done": torch.tensor(dones).reshape(shape),
+            "reward": torch.tensor(rewards, dtype=torch.float32).reshape(shape),
+            "goal": torch.tensor(dones).reshape(shape),
+            "collision": torch.zeros(shape, dtype=torch.bool),
+            "travelled": torch.zeros(shape),
+            "ttc": torch.full(shape, 5.0),
+        }
+        return TensorDict({"next": nxt}, shape[:2])
+
+    stats = EpisodeStats()
+    assert stats.update(batch([[1.0, 1.0], [10.0, 10.0]], [[False, False], [False, True]])) == 1
+    assert stats.update(batch([[1.0, 1.0], [10.0, 10.0]], [[False, True], [False, False]])) == 1
+    assert [e["return"] for e in stats.recent] == [20.0, 4.0]
+
+
 def test_action_metrics_describe_the_collected_actions():
     from tensordict import TensorDict
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 
 import torch
+from torchrl.envs.batched_envs import BatchedEnvBase
 
 from aegis.attention.model_io import load_human_attention
 from aegis.envs.transforms import AttentionMapTransform
@@ -53,10 +54,14 @@ class HumanAttention(AttentionMapTransform):
     def enabled(self, value: bool) -> None:
         self._enabled = bool(value)
         try:
-            core = self.parent.base_env.core
-        except AttributeError:  # not attached to an aegis env (yet)
+            env = self.parent.base_env
+        except AttributeError:  # not attached to an env (yet)
             return
-        core.render_attention = self._enabled
+        if isinstance(env, BatchedEnvBase) and env.is_closed:
+            return  # a ParallelEnv not started (or shut): its workers start rendering
+        if not hasattr(env, "set_render_attention"):  # not an aegis env
+            return
+        env.set_render_attention(self._enabled)  # a ParallelEnv sends it to every worker
 
     def compute(self, frames: torch.Tensor) -> torch.Tensor:
         t0 = time.perf_counter()

@@ -185,6 +185,10 @@ class AegisEnv(EnvBase):
         d["terminated"], d["truncated"], d["done"] = flags.unbind(0)
         return TensorDict(d, batch_size=[], device=dev)
 
+    def set_render_attention(self, on: bool) -> None:
+        """Render the 72×128 human-attention frames (``attention_pixels``) or stop (zeros)."""
+        self.core.render_attention = bool(on)
+
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)
 

@@ -32,6 +32,11 @@ class RunDirError(RuntimeError):
     is one line naming the file (the CLI prints it and exits with status 2)."""
 
 
+class WorkerDied(RuntimeError):
+    """A collector's env worker process died; the message is one line naming the worker and
+    the run's last checkpoint (the CLI prints it and exits with status 3)."""
+
+
 def _get(cfg: dict, dotted: str) -> Any:
     for part in dotted.split("."):
         cfg = cfg[part]
@@ -489,6 +494,9 @@ def run_main(algo: str, train, argv: list[str] | None, description: str) -> int:
     except RunDirError as err:
         log.error("%s", err)
         return 2
+    except WorkerDied as err:
+        log.error("%s", err)
+        return 3
     log.info("done: %s", {k: v for k, v in summary.items() if k != "timers"})
     atomic_write_text(
         Path(summary["run_dir"]) / "summary.yaml", yaml.safe_dump(_plain(summary), sort_keys=False)

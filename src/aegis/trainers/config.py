@@ -65,6 +65,7 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     # the bc baseline — the scripted driver + N(0, warmup_noise²) ("expert"); see
     # aegis.models.exploration
     "collector": {
+        "workers": 1,  # env processes: 1 only (the frame-stack replay stores one stream)
         "frames_per_batch": 50,
         "init_random_frames": 1_500,
         "warmup": "random",
@@ -135,7 +136,9 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     # first init_random_frames are driven by the scripted driver + N(0, warmup_noise²); PPO
     # does not learn from them: they go to the aggregated demonstrations (loss.demo_replay)
     # and the policy is cloned on them (bc: updates per warm-up batch, Adam lr, batch size)
+    # workers: env processes collecting side by side (TorchRL ParallelEnv; 1 = in-process)
     "collector": {
+        "workers": 1,
         "frames_per_batch": 2048,
         "init_random_frames": 0,
         "warmup": "expert",
@@ -310,6 +313,23 @@ def scripted_reads(cfg: dict[str, Any]) -> list[str]:
     return out
 
 
+def _validate_workers(cfg: dict[str, Any]) -> None:
+    workers = cfg["collector"]["workers"]
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f"collector.workers must be an integer >= 1, got {workers!r}")
+    if workers > 1 and cfg["algo"] != "ppo":
+        raise ValueError(
+            f"collector.workers > 1 is for the PPO trainer (TD3's frame-stack replay stores "
+            f"one env's stream of decisions), got collector.workers={workers!r} for "
+            f"{cfg['algo']!r}"
+        )
+    if workers > 1 and cfg["collector"]["frames_per_batch"] % workers:
+        raise ValueError(
+            f"collector.frames_per_batch must be a multiple of collector.workers ({workers}), "
+            f"got {cfg['collector']['frames_per_batch']!r}"
+        )
+
+
 def validate(cfg: dict[str, Any]) -> None:
     from aegis.trainers.factories import METHODS
 
@@ -348,6 +368,7 @@ def validate(cfg: dict[str, Any]) -> None:
     enc = cfg["network"].get("class_encoding", "id")
     if enc not in CLASS_ENCODINGS:
         raise ValueError(f"network.class_encoding must be one of {CLASS_ENCODINGS}, got {enc!r}")
+    _validate_workers(cfg)
     kl = cfg["optim"].get("target_kl")
     if kl is not None and not kl > 0:
         raise ValueError(f"optim.target_kl must be > 0 or None, got {kl!r}")

@@ -4,11 +4,12 @@ read as ``cfg[...]``, with no fallbacks of their own to disagree with the defaul
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.envs import CatFrames, Compose, EnvBase, StepCounter, TransformedEnv
+from torchrl.envs import CatFrames, Compose, EnvBase, ParallelEnv, StepCounter, TransformedEnv
 from torchrl.modules import (
     ActorValueOperator,
     AdditiveGaussianModule,
@@ -76,6 +77,21 @@ def make_env(
             StepCounter(),
         ),
     )
+
+
+def make_collect_env(cfg: dict[str, Any], env: TransformedEnv, *, seed: int) -> TransformedEnv:
+    """The env the collector drives: ``env`` itself with ``collector.workers: 1``; else a
+    TorchRL ``ParallelEnv`` of that many :func:`make_env` processes (libsumo runs one
+    simulation per process; spawned, so no simulation state is inherited), seeded
+    ``seed``, ``seed + 1`` … The human-attention transform is appended to the result in the
+    main process, which runs the attention network on the workers' batch. A worker that dies
+    makes the collector raise (TorchRL: ``RuntimeError('Cannot proceed, worker N dead.')``)."""
+    n = cfg["collector"]["workers"]
+    if n == 1:
+        return env
+    penv = ParallelEnv(n, functools.partial(make_env, cfg), mp_start_method="spawn")
+    penv.set_seed(seed)
+    return TransformedEnv(penv)
 
 
 def privileged_critic(cfg: dict[str, Any]) -> bool:

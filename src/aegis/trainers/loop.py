@@ -6,6 +6,7 @@ import collections
 import contextlib
 import logging
 import os
+import re
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -19,7 +20,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from aegis.envs.transforms import AttentionMapTransform, RandomAttention
 from aegis.eval.rollouts import episode_metrics, episode_steps, evaluate_policy
 from aegis.eval.run import report, write
-from aegis.trainers.common import Loggers, RunDirError
+from aegis.trainers.common import Loggers, RunDirError, WorkerDied
 from aegis.trainers.factories import machine_grid
 
 log = logging.getLogger(__name__)
@@ -31,39 +32,40 @@ class EpisodeStats:
     def __init__(self, window: int = 20) -> None:
         self.episodes = 0
         self.recent: collections.deque[dict[str, float]] = collections.deque(maxlen=window)
-        self._ret = 0.0
+        self._ret: list[float] = []  # the return so far of each env's episode in flight
 
     def update(self, batch: TensorDictBase) -> int:
-        """Consume a ``(T,)`` batch; returns the number of episodes that ended in it."""
-        nxt = batch["next"]
-        done = nxt["done"].reshape(-1).tolist()
-        rew = nxt["reward"].reshape(-1).tolist()
-        goal = nxt["goal"].reshape(-1).tolist()
-        col = nxt["collision"].reshape(-1).tolist()
-        trav = nxt["travelled"].reshape(-1).tolist()
-        ttc = nxt["ttc"].reshape(-1).tolist()
+        """Consume a ``(T,)`` batch, or an ``(N, T)`` one from ``N`` envs side by side (each
+        env's episodes are its row's); returns the number of episodes that ended in it."""
+        nxt, steps = batch["next"], batch.shape[-1]
+        keys = ("done", "reward", "goal", "collision", "travelled", "ttc")
+        rows = {k: nxt[k].reshape(-1, steps).tolist() for k in keys}
+        if len(self._ret) != len(rows["done"]):
+            self._ret = [0.0] * len(rows["done"])
         ended = 0
-        for i, d in enumerate(done):
-            self._ret += rew[i]
-            if d:
+        for env, done in enumerate(rows["done"]):
+            for i, d in enumerate(done):
+                self._ret[env] += rows["reward"][env][i]
+                if not d:
+                    continue
                 self.recent.append(
                     {
-                        "return": self._ret,
-                        "success": float(goal[i]),
-                        "collision": float(col[i]),
-                        "travelled": trav[i],
-                        "ttc": ttc[i],
+                        "return": self._ret[env],
+                        "success": float(rows["goal"][env][i]),
+                        "collision": float(rows["collision"][env][i]),
+                        "travelled": rows["travelled"][env][i],
+                        "ttc": rows["ttc"][env][i],
                     }
                 )
                 self.episodes += 1
                 ended += 1
-                self._ret = 0.0
+                self._ret[env] = 0.0
         return ended
 
     def cut(self) -> None:
-        """Forget the episode in flight: the collector was reset (for an evaluation) and
-        starts a new one, whose return must not include the cut one's."""
-        self._ret = 0.0
+        """Forget the episodes in flight: the collector was reset (for an evaluation) and
+        starts new ones, whose returns must not include the cut ones'."""
+        self._ret = []
 
     def summary(self) -> dict[str, float]:
         if not self.recent:
@@ -83,6 +85,40 @@ def attention_transform(cfg: dict[str, Any]) -> AttentionMapTransform | None:
 
         return HumanAttention(grid=grid, frames=cfg["env"]["frames"])
     return None  # Vanilla, BC; CAM's target is computed in the loss (CAMTarget)
+
+
+# what TorchRL raises: the ParallelEnv's step finds the worker gone, or the collector's
+# shutdown after it finds a worker's exit code
+_DEAD_WORKER = re.compile(r"worker (\d+) dead|worker (\d+) \(exit code (-?\d+)\)")
+
+
+def watch_workers(collector, *, run: Path, progress) -> Iterator:
+    """Iterate ``collector``; a worker process of its ``ParallelEnv`` that dies (killed,
+    out of memory, a segfault in the simulator) — which TorchRL detects and answers by
+    shutting the other workers down — becomes a :class:`WorkerDied` naming the worker and
+    the run's last checkpoint (``progress.saved_at``: its frame, None before the first)."""
+    try:
+        yield from collector
+    except RuntimeError as err:
+        m = _DEAD_WORKER.search(str(err))
+        if m is None:
+            raise
+        at = progress.saved_at
+        last = "none yet" if at is None else f"frame {at} in {str(run / 'checkpoint.pt')!r}"
+        how = "" if m[3] is None else f", exit code {m[3]}"
+        raise WorkerDied(
+            f"collector worker {m[1] or m[2]} died (killed, out of memory or crashed{how}): "
+            f"the run stopped; its last checkpoint: {last}; continue it with --resume"
+        ) from err
+
+
+def shut_down(collector) -> None:
+    """``collector.shutdown()``; after a worker died its env is closed already, and what
+    shutting it down again raises is logged, not raised over the error that stopped the run."""
+    try:
+        collector.shutdown()
+    except Exception as err:
+        log.warning("collector shutdown: %s", err)
 
 
 def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTransform | None:

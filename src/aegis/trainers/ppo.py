@@ -32,6 +32,7 @@ from aegis.trainers.common import (
     trainable,
 )
 from aegis.trainers.factories import (
+    make_collect_env,
     make_demo_buffer,
     make_env,
     make_gae,
@@ -48,8 +49,10 @@ from aegis.trainers.loop import (
     final_summary,
     phase,
     show_progress,
+    shut_down,
     switch_off_targets,
     value_metrics,
+    watch_workers,
 )
 from aegis.trainers.progress import Progress
 
@@ -148,9 +151,10 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     set_torch_threads(cfg["threads"])
     seed_everything(cfg["seed"])
     run = make_run_dir(cfg, resume=resume)
-    env = make_env(cfg)
+    workers = cfg["collector"]["workers"]
+    # the in-process env: evaluation, and collection too with one worker
+    env = make_env(cfg, attention=None if workers == 1 else False)
     env.set_seed(cfg["seed"])
-    att = add_attention(env, cfg)
     actor, critic = make_ppo_modules(cfg, env.action_spec)
     loss = make_ppo_loss(cfg, actor, critic)
     gae = make_gae(cfg, critic)
@@ -176,9 +180,13 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     fpb = cfg["collector"]["frames_per_batch"]
     remaining = p.remaining(cfg["total_frames"], fpb)
     if remaining == 0:  # killed in (or after) the final evaluation: redo it
-        return {"run_dir": str(run), **final_again(env, actor, cfg, p, att=att)}
+        return {"run_dir": str(run), **final_again(env, actor, cfg, p, att=None)}
+    # worker processes are seeded from the seed and the frame they start at (their scenario
+    # generators live in them, so a resume reseeds instead of restoring them)
+    cenv = make_collect_env(cfg, env, seed=cfg["seed"] + 1 + p.frames)
+    att = add_attention(cenv, cfg)
     collector = Collector(
-        env,
+        cenv,
         actor if warm is None else TensorDictSequential(actor, warm),
         frames_per_batch=fpb,
         total_frames=remaining,
@@ -188,7 +196,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     loggers = Loggers(cfg, run, resumed_at=None if not resume else -1 if ck is None else p.frames)
     bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
     try:
-        for batch in collector:
+        for batch in watch_workers(collector, run=run, progress=p):
             # --- collect
             n = batch.numel()
             p.collected(n)
@@ -243,18 +251,21 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                 metrics.update(p.evaluate(env, actor, cfg, att, collector, bar=bar))
             loggers.log(metrics, step=p.frames)
             with phase(bar, "checkpoint"):
-                save_checkpoint(
+                if save_checkpoint(
                     run,
                     {"loss": loss.state_dict(), "opt": opt.state_dict(), **p.state_dict()},
                     replay=demos,
-                )
+                ):
+                    p.saved_at = p.frames
             show_progress(bar, n, p.stats, p.updates)
             p.batch_done()
             apply_scale_schedule(head, cfg, p.frames)  # the next batch's std
+        if cenv is not env:
+            shut_down(collector)  # the worker processes go before the test town's env comes
         summary = final_summary(env, actor, loggers, cfg, p, att=att, bar=bar)
     finally:
         bar.close()
-        collector.shutdown()
+        shut_down(collector)
         loggers.close()
         if not env.is_closed:
             env.close()

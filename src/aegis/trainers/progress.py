@@ -37,6 +37,7 @@ class Progress:
         self.stats = EpisodeStats()
         self.best = BestActor(run)
         self.next_eval = self.eval_every
+        self.saved_at: int | None = None  # the frame of the last checkpoint written
         self.timers = {"collect": 0.0, "update": 0.0, "eval": 0.0}
         self._t_last = time.perf_counter()
 
@@ -87,6 +88,7 @@ class Progress:
         self.frames, self.updates = int(ck["frames"]), int(ck["updates"])
         self.stats.episodes = int(ck["episodes"])
         self.next_eval = (self.frames // self.eval_every + 1) * self.eval_every
+        self.saved_at = self.frames
         self.best.load_state_dict(ck.get("best", self.best.state_dict()))
         set_rng_state(ck["rng"])
         self.env.base_env._rng.bit_generator.state = ck["env_rng"]
