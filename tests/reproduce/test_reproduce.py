@@ -51,6 +51,26 @@ def test_list_names_every_target():
     assert bad.returncode != 0 and "free_action_table" in bad.stderr
 
 
+def test_without_the_repro_extra_list_works_and_a_target_names_the_extra():
+    """As after the README's ``pip install -e .``: matplotlib and scipy cannot be imported."""
+    hide = "import sys; sys.modules.update(matplotlib=None, scipy=None); "
+    run = "from aegis.reproduce.__main__ import main; raise SystemExit(main({}))"
+    listed = subprocess.run(
+        [sys.executable, "-c", hide + run.format(["--list"])], capture_output=True, text=True
+    )
+    assert listed.returncode == 0 and "training_curves" in listed.stdout, listed.stderr
+    r = subprocess.run(
+        [sys.executable, "-c", hide + run.format(["--target", "training_curves"])],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2, r.stderr
+    assert "need matplotlib, scipy: install the 'repro' extra: pip install -e '.[repro]'" in (
+        r.stderr
+    )
+    assert "Traceback" not in r.stderr
+
+
 def test_summary_by_hand():
     one = stats.summary([0.4])
     assert (one["n"], one["mean"], one["std"], one["ci_low"], one["ci_high"]) == (

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from aegis.extras import REPRO_MODULES, MissingExtra, missing
 from aegis.reproduce.budget import BUDGETS, Context
 from aegis.reproduce.grid import execute
 from aegis.reproduce.report import write_report
@@ -54,6 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [n for n in names if n not in TARGETS]
     if not names or unknown:
         p.error(f"unknown target(s) {unknown!r}; valid: {sorted(TARGETS)} or all (see --list)")
+    gone = missing(REPRO_MODULES)
+    if gone:  # before hours of runs, not at the analysis after them
+        log.error("%s", MissingExtra("repro", f"the targets need {', '.join(gone)}"))
+        return 2
     budget = BUDGETS[args.budget]
     seeds = args.seeds if args.seeds is not None else list(range(budget.seeds))
     suffix = "" if args.recipe == "reward" else f"-{args.recipe}"

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from aegis.extras import MissingExtra
 
 COLOURS = {
     "aegis": "tab:red",
@@ -19,6 +16,20 @@ COLOURS = {
 }
 
 
+def _pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (no display), imported when a figure is
+    drawn: matplotlib comes with the ``repro`` extra, and ``--list`` / ``--help`` work
+    without it."""
+    try:
+        import matplotlib
+    except ImportError as err:
+        raise MissingExtra("repro", "the figures need matplotlib") from err
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def save(fig, base: Path) -> list[Path]:
     base = Path(base)
     base.parent.mkdir(parents=True, exist_ok=True)
@@ -26,7 +37,7 @@ def save(fig, base: Path) -> list[Path]:
     fig.tight_layout()
     for p in paths:
         fig.savefig(p, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    _pyplot().close(fig)
     return paths
 
 
@@ -34,7 +45,7 @@ def focus_bars(
     shares: dict[str, dict[str, dict[str, float]]], classes: list[str], base: Path
 ) -> list[Path]:
     """Grouped bars: per scenario, the share of each class in each method's focus mask."""
-    fig, axes = plt.subplots(1, len(shares), figsize=(6 * len(shares), 3.5), squeeze=False)
+    fig, axes = _pyplot().subplots(1, len(shares), figsize=(6 * len(shares), 3.5), squeeze=False)
     for ax, (sc, by_m) in zip(axes[0], shares.items(), strict=True):
         width = 0.8 / max(len(by_m), 1)
         for i, (m, v) in enumerate(by_m.items()):
@@ -51,7 +62,7 @@ def cc_reward_scatter(
     points: dict[str, dict[str, list[tuple[float, float]]]], base: Path
 ) -> list[Path]:
     """One panel per scenario: each model's test return (x) against its CC (y)."""
-    fig, axes = plt.subplots(1, len(points), figsize=(5 * len(points), 3.5), squeeze=False)
+    fig, axes = _pyplot().subplots(1, len(points), figsize=(5 * len(points), 3.5), squeeze=False)
     for ax, (sc, by_m) in zip(axes[0], points.items(), strict=True):
         for m, ps in by_m.items():
             if ps:
@@ -68,7 +79,9 @@ def training_curves(curves: dict[str, dict[str, dict]], base: Path) -> list[Path
     """Training return, survival distance and success (running means over the last 20
     training episodes) vs training episodes, seed mean and 95 % CI band per method."""
     keys = (("return", "return"), ("travelled", "survival distance [m]"), ("success", "success"))
-    fig, axes = plt.subplots(len(keys), len(curves), figsize=(5 * len(curves), 8), squeeze=False)
+    fig, axes = _pyplot().subplots(
+        len(keys), len(curves), figsize=(5 * len(curves), 8), squeeze=False
+    )
     for col, (sc, by_m) in enumerate(curves.items()):
         for row, (key, label) in enumerate(keys):
             ax = axes[row][col]

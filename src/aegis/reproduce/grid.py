@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from aegis.eval.run import output_tag
+from aegis.extras import MissingExtra
 
 log = logging.getLogger(__name__)
 
@@ -186,7 +187,7 @@ def _execute_ray(args, address: str, threads: int) -> list[tuple[int, float]]:
     try:
         import ray
     except ImportError as err:
-        raise RuntimeError("--ray-address needs Ray: pip install 'aegis[repro]'") from err
+        raise MissingExtra("repro", "--ray-address needs Ray") from err
     started = not ray.is_initialized()
     if started:
         if address == "local":

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from aegis.extras import MissingExtra
+
 BOOTSTRAP_REPS = 2000
 
 
@@ -19,7 +21,7 @@ def _rliable():
         from rliable import library as rly
         from rliable import metrics
     except ImportError as err:  # pragma: no cover - the repro extra installs it
-        raise RuntimeError("aegis.reproduce needs rliable: pip install 'aegis[repro]'") from err
+        raise MissingExtra("repro", "aegis.reproduce's statistics need rliable") from err
     logging.getLogger("absl").setLevel(logging.WARNING)  # one INFO line per estimate
     return rly, metrics
 
