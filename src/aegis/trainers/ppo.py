@@ -139,7 +139,7 @@ def apply_scale_schedule(head: PPOPolicyHead, cfg: dict[str, Any], frames: int) 
     """Set the policy's fixed std for a batch collected after ``frames`` frames
     (``network.scale_schedule``, linear from start to end over ``total_frames``); nothing
     when the std is learned."""
-    sched = cfg["network"].get("scale_schedule")
+    sched = cfg["network"]["scale_schedule"]
     if sched is not None:
         start, end = sched
         head.set_scale(start + (end - start) * min(1.0, frames / cfg["total_frames"]))
@@ -222,7 +222,7 @@ def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
                         minibatch=o["minibatch"],
                         max_grad_norm=o["max_grad_norm"],
                         demos=demos if loss.demo_bc > 0 else None,
-                        target_kl=o.get("target_kl"),
+                        target_kl=o["target_kl"],
                         tick=tick,
                     )
                 p.updates += k
