@@ -20,9 +20,9 @@ from tests.trainers.test_smoke import ENV, FAST, assert_one_row_per_step
 pytestmark = pytest.mark.slow
 
 
-def _run_until(args: list[str], marker: str | None, nth: int = 1, timeout: float = 600) -> str:
-    """Run a trainer; SIGKILL it when ``marker`` appears in its log for the ``nth`` time
-    (None: let it finish). Returns its log."""
+def _watched(args: list[str], on_line, timeout: float = 600) -> tuple[int, list[str]]:
+    """Run a trainer, calling ``on_line(process, line)`` on each line of its log as it
+    comes; returns its exit status and its log lines (SIGKILLed after ``timeout`` s)."""
     p = subprocess.Popen(
         [sys.executable, "-m", *args],
         env=ENV,
@@ -32,17 +32,11 @@ def _run_until(args: list[str], marker: str | None, nth: int = 1, timeout: float
         start_new_session=True,
     )
     lines: list[str] = []
-    killed = threading.Event()
 
     def watch() -> None:
-        seen = 0
         for line in p.stderr:
             lines.append(line)
-            if marker is not None and marker in line:
-                seen += 1
-                if seen == nth:
-                    os.killpg(p.pid, signal.SIGKILL)
-                    killed.set()
+            on_line(p, line)
 
     t = threading.Thread(target=watch)
     t.start()
@@ -52,11 +46,26 @@ def _run_until(args: list[str], marker: str | None, nth: int = 1, timeout: float
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
         t.join()
+    return p.returncode, lines
+
+
+def _run_until(args: list[str], marker: str | None, nth: int = 1, timeout: float = 600) -> str:
+    """Run a trainer; SIGKILL it when ``marker`` appears in its log for the ``nth`` time
+    (None: let it finish). Returns its log."""
+    seen: list[str] = []
+
+    def kill_at_marker(p, line: str) -> None:
+        if marker is not None and marker in line:
+            seen.append(line)
+            if len(seen) == nth:
+                os.killpg(p.pid, signal.SIGKILL)
+
+    rc, lines = _watched(args, kill_at_marker, timeout)
     log = "".join(lines)
     if marker is not None:
-        assert killed.is_set(), f"{marker!r} never appeared ×{nth}:\n{log[-3000:]}"
+        assert len(seen) >= nth, f"{marker!r} never appeared ×{nth}:\n{log[-3000:]}"
     else:
-        assert p.returncode == 0, log[-3000:]
+        assert rc == 0, log[-3000:]
     return log
 
 
@@ -150,37 +159,20 @@ def test_ppo_stops_cleanly_when_a_collector_worker_dies_and_resumes(tmp_path):
         *("--collector.frames_per_batch=64", "--optim.epochs=1", "--optim.minibatch=32"),
         *("--eval.every_frames=1000", "--eval.test_town=false", "--collector.workers=2"),
     ]
-    p = subprocess.Popen(
-        [sys.executable, "-m", *args],
-        env=ENV,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    lines: list[str] = []
     killed: list[int] = []
 
-    def watch() -> None:
-        for line in p.stderr:
-            lines.append(line)
-            if "phase done: checkpoint" in line and not killed:
-                workers = _spawned_workers(p.pid)
-                assert len(workers) == 2, workers
-                os.kill(workers[-1], signal.SIGKILL)  # during the second batch's collection
-                killed.append(workers[-1])
+    def kill_a_worker(p, line: str) -> None:
+        if "phase done: checkpoint" in line and not killed:
+            workers = _spawned_workers(p.pid)
+            assert len(workers) == 2, workers
+            os.kill(workers[-1], signal.SIGKILL)  # during the second batch's collection
+            killed.append(workers[-1])
 
-    t = threading.Thread(target=watch)
-    t.start()
-    try:
-        p.wait(timeout=300)  # the first batch's collection and update take ~30 s here
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-        t.join()
+    # the first batch's collection and update take ~30 s here
+    rc, lines = _watched(args, kill_a_worker, timeout=300)
     log = "".join(lines)
     assert killed, log[-3000:]
-    assert p.returncode == 3, log[-3000:]
+    assert rc == 3, log[-3000:]
     errors = [ln for ln in lines if ln.startswith("ERROR")]
     assert len(errors) == 1, errors
     assert "collector worker" in errors[0] and "died" in errors[0], errors[0]
