@@ -7,7 +7,10 @@ paper's networks, side by side: the naive layout (TorchRL's two independent crit
 ``vmap``, contiguous memory) on 1 and 2 threads, then the optimised one the trainer uses (one
 critic encoder shared by the two Q heads, channels-last convolutions, the actor loss running
 Q1 only, on π(s) and the demonstrated action with one critic encoder pass — the batch carries
-the recipe's demonstration labels), and ``torch.compile`` (with ``--compile``). Part 2 runs
+the recipe's demonstration labels), and ``torch.compile`` (with ``--compile``); then the
+shipped (reward) recipe's update — the state critic, batch 64 — on 1 and 2 threads. Every row
+prints updates/s and samples learned per second (updates/s × batch) and its ratio to the naive
+1-thread row. Part 2 runs
 a short real training run (TD3 on the left turn, AEGIS by default, one update per frame) and
 prints the share of wall-clock spent collecting (env + policy), in the attention network,
 and in updates.
