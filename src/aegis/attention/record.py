@@ -24,7 +24,7 @@ from aegis.attention.dataset import SCENARIO_IDS, TOWN_IDS, shard_dirs, write_ca
 from aegis.attention.drivers import HumanDriver
 from aegis.attention.observers import GazeObserver, participant_table, participants
 from aegis.envs.core import ATTENTION_SIZE, DrivingCore
-from aegis.envs.scenarios import make_scenario
+from aegis.envs.scenarios import make_scenario, scenario_class
 
 log = logging.getLogger(__name__)
 
@@ -77,7 +77,8 @@ def record(
     jobs = list(itertools.product(scenarios, towns))
     bar = tqdm(total=len(jobs) * len(participant_ids) * episodes, unit="episode")
     for scenario, town in jobs:
-        case = ("train" if town == "train" else "eval") if scenario.startswith("dos") else None
+        tabled = scenario_class(scenario).n_cases > 0  # DOS: a case table, not a seed
+        case = ("train" if town == "train" else "eval") if tabled else None
         core = DrivingCore(
             make_scenario(scenario, town=town, case=case),
             attention_size=ATTENTION_SIZE,

@@ -27,6 +27,7 @@ import numpy as np
 
 from aegis.envs import classes as C
 from aegis.envs.camera import CameraSpec
+from aegis.envs.scenarios import SCENARIOS
 
 ROAD_USERS = (C.PEDESTRIAN, C.RIDER, C.CAR, C.TRUCK, C.BUS, C.MOTORCYCLE, C.BICYCLE)
 #: the starting speed the driver assumes [m/s] (the scenarios start it in these ranges)
@@ -66,7 +67,8 @@ class PixelDriver:
         max_accel: float = 3.0,
         max_brake: float = 8.0,
     ) -> None:
-        self.family = "dos" if scenario.startswith("dos") else scenario
+        known = SCENARIOS.get(scenario)
+        self.family = None if known is None else known.family
         if self.family not in ASSUMED_START_SPEED:
             raise ValueError(f"no pixel driver for scenario {scenario!r}")
         self._ground = np.stack([ground_lookup(c) for c in cameras])  # (n, H, W, 2)

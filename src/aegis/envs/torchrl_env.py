@@ -30,7 +30,7 @@ from aegis.envs.core import (
     DrivingCore,
 )
 from aegis.envs.pixel_driver import PixelDriver
-from aegis.envs.scenarios import make_scenario
+from aegis.envs.scenarios import make_scenario, scenario_class
 
 REWARD_TERMS = ("goal", "collision", "idle", "gap", "speed", "timeout")
 #: who labels ``expert_action`` (AegisEnv ``teacher``)
@@ -79,7 +79,7 @@ class AegisEnv(EnvBase):
     ) -> None:
         if teacher not in TEACHERS:
             raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
-        if teacher in ("pixels", "seen") and not scenario.startswith("dos"):
+        if teacher in ("pixels", "seen") and scenario_class(scenario).family != "dos":
             raise ValueError(f"the {teacher} teacher labels DOS scenarios only, got {scenario!r}")
         super().__init__(device=device, batch_size=torch.Size([]))
         self.scenario_name = scenario

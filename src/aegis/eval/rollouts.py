@@ -23,6 +23,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from aegis.envs.classes import NUM_CLASSES
 from aegis.envs.corruption import MaskCorruption
+from aegis.envs.scenarios import scenario_class
 from aegis.envs.scenarios.dos_common import EVAL_CASES
 from aegis.eval import attention_stats as A
 from aegis.trainers.factories import machine_grid, make_env, n_cameras
@@ -121,7 +122,7 @@ def rollouts(
     """
     if town not in ("train", "test"):
         raise ValueError(f"town must be 'train' or 'test', got {town!r}")
-    dos = cfg["env"]["scenario"].startswith("dos")
+    dos = scenario_class(cfg["env"]["scenario"]).n_cases > 0  # DOS: its evaluation cases
     cases = EVAL_CASES if dos and town == "test" else (None,) * int(episodes)
     env = make_env(
         cfg,

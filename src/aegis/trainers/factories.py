@@ -19,9 +19,10 @@ from torchrl.modules import (
 )
 from torchrl.objectives.value import GAE
 
+from aegis.envs.camera import rig
 from aegis.envs.classes import CLASS_GROUPS
 from aegis.envs.core import STATE_SIZE
-from aegis.envs.scenarios import SCENARIOS
+from aegis.envs.scenarios import SCENARIOS, scenario_class
 from aegis.envs.torchrl_env import AegisEnv
 from aegis.losses import AttentionGuidanceLoss, CAMTarget, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
 from aegis.models import (
@@ -42,7 +43,7 @@ ACTOR_OUT = ["action", "ttc_pred", "machine_attention", "action_preact"]
 
 
 def n_cameras(scenario: str) -> int:
-    return 3 if scenario.startswith("dos") else 1
+    return len(rig(scenario_class(scenario).rig))
 
 
 def make_env(
