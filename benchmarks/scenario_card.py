@@ -1,7 +1,7 @@
 """The difficulty card: how each scenario × town treats simple drivers.
 
     python benchmarks/scenario_card.py [--scenarios dos1 left_turn] [--episodes 10] [--jobs 2]
-        [--json card.json]
+        [--towns train test | none] [--drawn 20 [--drawn-from 0]] [--json card.json]
 
 For every scenario × town it drives: constant actions 1.0 / 0.6 / 0.3 / 0.0 (0 holds the
 speed), full brake (−1), the scripted driver with privileged state (``expert``), the same
@@ -14,6 +14,10 @@ actor reaches the conflict point it first becomes visible (time from its first v
 in any camera to its arrival at the conflict point [s], median over the cases where both
 happen, and in how many cases they did).
 
+``--drawn N`` adds a row group of N towns drawn from seeds (one episode each; DOS: one
+evaluation case each). Every row is checked against the honesty properties
+(:func:`aegis.envs.card.honesty_failures`); the exit status is 1 if one fails.
+
 libsumo is one simulation per process: every scenario × town runs in a worker process.
 """
 
@@ -22,78 +26,22 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import statistics
 import sys
 
-POLICIES = ("1.0", "0.6", "0.3", "0.0", "-1", "expert", "seen", "pixels")
+from aegis.envs.card import POLICIES
+
 SCENARIO_ORDER = ("car_following", "left_turn", "dos1", "dos2", "dos3", "dos4")
 
 
-def _run(job: tuple[str, str, int, tuple[str, ...]]) -> dict:
-    """One scenario × town in this (worker) process: every policy, every episode."""
-    import numpy as np
+def _run(job: tuple[str, str, tuple, int, tuple[str, ...]]) -> dict:
+    """One scenario × town group in this (worker) process: every policy, every episode."""
+    from aegis.envs.card import drive, honesty_failures
+    from aegis.envs.scenarios import scenario_class
 
-    from aegis.envs.core import DrivingCore
-    from aegis.envs.pixel_driver import PixelDriver
-    from aegis.envs.scenarios import make_scenario
-    from aegis.envs.scenarios.dos_common import EVAL_CASES
-
-    name, town, episodes, policies = job
-    scenario = make_scenario(name, town=town)
-    dos = scenario.n_cases > 0
-    runs = [(c, 0) for c in EVAL_CASES] if dos else [(None, s) for s in range(episodes)]
-    core = DrivingCore(scenario, instance=True)
-    rows = {}
-    try:
-        for pol in policies:
-            if pol == "seen" and not dos:
-                continue  # the camera-only scripted driver is DOS's
-            out = {"goal": [], "collision": [], "return": [], "warning": []}
-            driver = PixelDriver(name, core.cameras) if pol == "pixels" else None
-            for case, seed in runs:
-                if dos:
-                    scenario.case = case
-                obs, _ = core.reset(seed)
-                if driver is not None:
-                    driver.reset()
-                total, seen_at = 0.0, None
-                while True:
-                    if pol == "expert":
-                        a = core.expert_action()
-                    elif pol == "seen":
-                        a = core.expert_action(seen_only=True)
-                    elif driver is not None:
-                        a = driver.act(obs["pixels"])
-                    else:
-                        a = float(pol)
-                    obs, r, term, trunc, info = core.step(a)
-                    total += r
-                    actors = core.world.actors
-                    if dos and seen_at is None and scenario.hidden_id in actors.ids:
-                        inst = actors.inst[actors.index(scenario.hidden_id)]
-                        if np.any(obs["instance"] == inst):
-                            seen_at = core.sim.time
-                    if term or trunc:
-                        break
-                out["goal"].append(bool(info["goal"]))
-                out["collision"].append(bool(info["collision"]))
-                out["return"].append(total)
-                reached = scenario.hidden.reached_at if dos else None
-                if seen_at is not None and reached is not None:
-                    out["warning"].append(reached - seen_at)
-            rows[pol] = {
-                "success": float(np.mean(out["goal"])),
-                "collision": float(np.mean(out["collision"])),
-                "return": float(np.mean(out["return"])),
-                "n": len(runs),
-                "warning": statistics.median(out["warning"]) if out["warning"] else None,
-                "seen": len(out["warning"]),
-            }
-    finally:
-        core.close()
-        if dos:
-            scenario.case = None
-    return {"scenario": name, "town": town, "rows": rows}
+    name, label, towns, episodes, policies = job
+    rows = drive(name, towns, policies=policies, episodes=episodes)
+    bad = honesty_failures(rows, dos=scenario_class(name).n_cases > 0)
+    return {"scenario": name, "town": label, "rows": rows, "honesty": bad}
 
 
 def format_card(results: list[dict]) -> str:
@@ -124,19 +72,36 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIO_ORDER))
     p.add_argument("--towns", nargs="+", default=["train", "test"])
+    p.add_argument(
+        "--drawn",
+        type=int,
+        default=0,
+        help="also N towns drawn from seeds --drawn-from.. (one episode each), as one row group",
+    )
+    p.add_argument("--drawn-from", type=int, default=0)
     p.add_argument("--policies", nargs="+", default=list(POLICIES))
     p.add_argument("--episodes", type=int, default=10, help="seeds per non-DOS scenario")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
-    jobs = [(s, t, args.episodes, tuple(args.policies)) for s in args.scenarios for t in args.towns]
+    groups = [(t, (t,)) for t in args.towns if t != "none"]
+    if args.drawn:
+        seeds = tuple(range(args.drawn_from, args.drawn_from + args.drawn))
+        groups.append((f"drawn {seeds[0]}..{seeds[-1]}", seeds))
+    pols = tuple(args.policies)
+    jobs = [(s, lb, towns, args.episodes, pols) for s in args.scenarios for lb, towns in groups]
     with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
         results = pool.map(_run, jobs, chunksize=1)
     print(format_card(results))
+    bad = [(r["scenario"], r["town"], b) for r in results for b in r["honesty"]]
+    for scenario, town, line in bad:
+        print(f"NOT HONEST: {scenario} / {town}: {line}")
+    if not bad:
+        print("every row is honest (aegis.envs.card.honesty_failures)")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)
-    return 0
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":

@@ -134,3 +134,31 @@ def test_privileged_state_lists_the_ego_and_the_nearest_actors():
         assert "state" not in env.observation_spec.keys()
     finally:
         env.close()
+
+
+def _towns_driven(env, resets: int) -> list:
+    out = []
+    for _ in range(resets):
+        env.reset()
+        out.append(env.town)
+    return out
+
+
+def test_many_towns_one_per_reset_seeded_and_switching_keeps_the_specs():
+    env = AegisEnv("left_turn", town=[0, 1, 2], attention=True)
+    try:
+        env.set_render_attention(False)
+        env.set_seed(3)
+        first = _towns_driven(env, 8)
+        env.set_seed(3)
+        again = _towns_driven(env, 8)
+        assert first == again and set(first) == {0, 1, 2}
+        assert env.town_switches > 0
+        assert env.core.render_attention is False, "a town switch keeps the attention setting"
+        check_env_specs(env)
+        r = env.rollout(5, _policy)
+        assert r["next", "pixels"].shape[-3:] == (1, 45, 80)
+        env.set_town(7)
+        assert _towns_driven(env, 2) == [7, 7] and env.scenario.files.spec.name == "left_turn-s7"
+    finally:
+        env.close()

@@ -33,6 +33,7 @@ PAPER_RESULTS = {  # every result the issue names, by target
     "training_curves",
     "attention_video",
     "attention_video_dos",
+    "generalisation",  # beyond the paper: success vs the number of training towns
 }
 
 

@@ -15,6 +15,7 @@ from aegis.trainers.config import (
     config_path,
     load_config,
     scripted_reads,
+    training_towns,
 )
 from aegis.trainers.factories import (
     expert_labels,
@@ -125,6 +126,16 @@ def test_overrides_are_typed_and_validated():
     with pytest.raises(ValueError, match=r"multiple of collector.workers"):
         load_config("ppo", overrides=[("collector.workers", "3")])
     assert load_config("ppo", overrides=[("collector.workers", "2")])["collector"]["workers"] == 2
+    cfg = load_config("td3", overrides=[("env.towns", "0..15")])
+    assert training_towns(cfg) == list(range(16)) and cfg["env"]["towns"] == "0..15"
+    assert training_towns(load_config("td3", overrides=[("env.towns", "[train, 3]")])) == [
+        "train",
+        3,
+    ]
+    with pytest.raises(ValueError, match="must not hold the unseen towns"):
+        load_config("td3", overrides=[("env.towns", "[3, 1000000]")])
+    with pytest.raises(ValueError, match="must not hold the unseen towns"):
+        load_config("td3", overrides=[("env.towns", "[test]")])
 
 
 def test_vanilla_forces_alpha_zero():

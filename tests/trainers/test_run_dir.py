@@ -94,6 +94,12 @@ def test_resume_takes_a_new_budget_and_refuses_another_run(tmp_path):
         resumed_config("td3", run, [], scenario="dos1")
     with pytest.raises(RunDirError, match="network="):
         resumed_config("td3", run, [("network.hidden", "32")])
+    # a run made before env.towns / collector.workers existed resumes with their defaults
+    old = yaml.safe_load((run / "config.yaml").read_text())
+    del old["env"]["towns"], old["collector"]["workers"]
+    (run / "config.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
+    cfg = resumed_config("td3", run, [])
+    assert cfg["env"]["towns"] is None and cfg["collector"]["workers"] == 1
     # a config.yaml cut short by a kill is not a resolved config: refused, not defaulted
     text = (run / "config.yaml").read_text()
     (run / "config.yaml").write_text(text[: text.index("optim:")])

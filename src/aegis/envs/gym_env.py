@@ -25,7 +25,7 @@ class DrivingEnv(gym.Env):
 
     Args:
         scenario: scenario name (see ``aegis.envs.scenarios.SCENARIOS``).
-        town: ``"train"`` or ``"test"``.
+        town: ``"train"``, ``"test"`` or an int seed of a drawn town.
         case: DOS case index or ``"train"`` / ``"eval"`` split.
         config: scenario config overrides.
         fixed_action: replace every action by this value (paper: throttle 0.6).
@@ -41,7 +41,7 @@ class DrivingEnv(gym.Env):
         self,
         scenario: str,
         *,
-        town: str = "train",
+        town: str | int = "train",
         case: int | str | None = None,
         config: dict[str, Any] | None = None,
         fixed_action: float | None = None,

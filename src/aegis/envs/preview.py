@@ -18,6 +18,7 @@ import numpy as np
 
 from aegis.envs.core import DrivingCore
 from aegis.envs.scenarios import SCENARIOS, make_scenario
+from aegis.envs.town_draw import parse_town
 from aegis.viz.frames import compose_frame
 
 log = logging.getLogger(__name__)
@@ -26,7 +27,7 @@ log = logging.getLogger(__name__)
 def record(
     scenario: str,
     *,
-    town: str = "train",
+    town: str | int = "train",
     case: int | str | None = None,
     seed: int = 0,
     steps: int = 300,
@@ -69,8 +70,8 @@ def write(frames: list[np.ndarray], out: Path, *, fps: int = 10, strip: int = 6)
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", required=True, help=f"one of {sorted(SCENARIOS)}")
-    p.add_argument("--town", default="train", choices=["train", "test"])
+    p.add_argument("--scenario", default="left_turn", help=f"one of {sorted(SCENARIOS)}")
+    p.add_argument("--town", default="train", help="'train', 'test' or an int seed of a drawn town")
     p.add_argument("--case", default=None, help="DOS case 0..24, 'train' or 'eval'")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=300)
@@ -80,12 +81,16 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.scenario not in SCENARIOS:
         p.error(f"unknown scenario {args.scenario!r}; valid scenarios: {sorted(SCENARIOS)}")
+    try:
+        town = parse_town(args.town)
+    except ValueError as e:
+        p.error(str(e))
     case = args.case
     if case is not None and case not in ("train", "eval"):
         case = int(case)
     frames = record(
         args.scenario,
-        town=args.town,
+        town=town,
         case=case,
         seed=args.seed,
         steps=args.steps,

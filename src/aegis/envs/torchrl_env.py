@@ -12,6 +12,8 @@ training) — with ``state=True``.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -33,6 +35,8 @@ from aegis.envs.pixel_driver import PixelDriver
 from aegis.envs.scenarios import make_scenario, scenario_class
 
 REWARD_TERMS = ("goal", "collision", "idle", "gap", "speed", "timeout")
+#: towns whose scenario (parsed net, geometry) a multi-town env keeps for its next visit
+SCENARIO_CACHE = 16
 #: who labels ``expert_action`` (AegisEnv ``teacher``)
 TEACHERS = ("scripted", "seen", "pixels")
 
@@ -43,7 +47,10 @@ class AegisEnv(EnvBase):
 
     Args:
         scenario: scenario name.
-        town: ``"train"`` or ``"test"``.
+        town: ``"train"``, ``"test"`` or an int seed of a drawn town — or a list of them:
+            then every reset draws one of them (uniformly, from the env's seeded generator)
+            and a town switch rebuilds the scenario and restarts libsumo on its net
+            (:meth:`town_switches` counts them; docs/scenarios.md says what one costs).
         case: DOS case index or ``"train"`` / ``"eval"``.
         config: scenario config overrides.
         fixed_action: replace actions by this value (fixed-action evaluation).
@@ -66,7 +73,7 @@ class AegisEnv(EnvBase):
         self,
         scenario: str = "left_turn",
         *,
-        town: str = "train",
+        town: str | int | Sequence[str | int] = "train",
         case: int | str | None = None,
         config: dict[str, Any] | None = None,
         fixed_action: float | None = None,
@@ -83,14 +90,24 @@ class AegisEnv(EnvBase):
             raise ValueError(f"the {teacher} teacher labels DOS scenarios only, got {scenario!r}")
         super().__init__(device=device, batch_size=torch.Size([]))
         self.scenario_name = scenario
-        self.scenario = make_scenario(scenario, town=town, case=case, config=config)
-        self.core = DrivingCore(
-            self.scenario,
-            fixed_action=fixed_action,
-            attention_size=ATTENTION_SIZE if attention else None,
-            action_repeat=action_repeat,
-            instance=expert and teacher == "seen",
+        self.towns: list[str | int] = (
+            list(town) if isinstance(town, (list, tuple, range)) else [town]
         )
+        if not self.towns:
+            raise ValueError("town must not be an empty list")
+        self._scenario_args = {"case": case, "config": config}
+        self._core_args = {
+            "fixed_action": fixed_action,
+            "attention_size": ATTENTION_SIZE if attention else None,
+            "action_repeat": action_repeat,
+            "instance": expert and teacher == "seen",
+        }
+        self._town = self.towns[0]
+        self.scenario = make_scenario(scenario, town=self._town, **self._scenario_args)
+        self.core = DrivingCore(self.scenario, **self._core_args)
+        self.town_switches = 0
+        #: scenarios of towns driven before (their nets parsed), most recent last
+        self._scenarios: OrderedDict[str | int, Any] = OrderedDict()
         self._seen_teacher = expert and teacher == "seen"
         self.attention = attention
         self.expert = expert
@@ -166,7 +183,40 @@ class AegisEnv(EnvBase):
             out["expert_action"] = torch.tensor([a], dtype=torch.float32, device=self.device)
         return out
 
+    @property
+    def town(self) -> str | int:
+        """The town the current episode drives in."""
+        return self._town
+
+    def set_town(self, town: str | int) -> None:
+        """Drive every episode from now on in ``town`` (an evaluation's own town list)."""
+        self.towns = [town]
+        if town != self._town:
+            self._switch_town(town)
+
+    def _switch_town(self, town: str | int) -> None:
+        """Drive in ``town`` from the next reset on: a new scenario on its net, and libsumo
+        restarted on it (one simulation per process)."""
+        render = self.core.render_attention
+        self.core.close()
+        self._scenarios[self._town] = self.scenario
+        self._scenarios.move_to_end(self._town)
+        while len(self._scenarios) > SCENARIO_CACHE:
+            self._scenarios.popitem(last=False)
+        cached = self._scenarios.pop(town, None)
+        self.scenario = cached or make_scenario(
+            self.scenario_name, town=town, **self._scenario_args
+        )
+        self.core = DrivingCore(self.scenario, **self._core_args)
+        self.core.render_attention = render
+        self._town = town
+        self.town_switches += 1
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if len(self.towns) > 1:
+            town = self.towns[int(self._rng.integers(len(self.towns)))]
+            if town != self._town:
+                self._switch_town(town)
         obs, info = self.core.reset(int(self._rng.integers(0, 2**31 - 1)))
         d = self._obs_td(obs, info)
         false = torch.zeros(1, dtype=torch.bool, device=self.device)

@@ -189,6 +189,8 @@ class _Placer:
                 self.add(kind, _rect(mid[0], mid[1], seg, thick, yaw2), h, margin=0.1)
                 s += seg
                 continue
+            elif kind == "parked":  # a car parked off the road (lot, driveway), along it
+                self.add("car", _rect(c[0], c[1], 4.5, 1.8, yaw), 1.5)
             elif kind == "pole":
                 self.add("pole", _rect(c[0], c[1], 0.3, 0.3, yaw), 5.0, margin=0.2)
             else:
@@ -233,54 +235,91 @@ def _half_width(lanes: int, width: float, sidewalk: float) -> float:
 
 
 # --------------------------------------------------------------------------- car following
-def car_following_town(variant: str) -> TownSpec:
-    """A long two-way road: rural and curvy (train) or a wide mountain highway (test)."""
-    rng = np.random.default_rng(11 if variant == "train" else 12)
-    if variant == "train":
-        lanes, width, amp, wave, length = 1, 3.0, 18.0, 260.0, 520.0
-    else:
-        lanes, width, amp, wave, length = 2, 3.75, 8.0, 420.0, 520.0
+def road_spec(
+    *,
+    name: str,
+    variant: str,
+    lanes: int,
+    width: float,
+    amplitude: float,
+    wavelength: float,
+    speed: float,
+    rows: list[dict],
+    background: str,
+    rng: np.random.Generator,
+    length: float = 520.0,
+    traffic: dict | None = None,
+) -> TownSpec:
+    """A long two-way road ``A``–``B`` (the car-following family): a sine curve of
+    ``amplitude`` [m] and ``wavelength`` [m]; ``rows`` are roadside rows (:func:`_row` plus a
+    ``side``: +1 left, −1 right), placed in order with ``rng``."""
     xs = np.linspace(0.0, length, 105)
-    pts = np.stack([xs, amp * np.sin(2 * np.pi * xs / wave)], axis=1)
-    edges = _pair("A", "B", pts.tolist(), lanes, width, 16.0, 0.0)
+    pts = np.stack([xs, amplitude * np.sin(2 * np.pi * xs / wavelength)], axis=1)
+    edges = _pair("A", "B", pts.tolist(), lanes, width, speed, 0.0)
     path = Path(pts)
-    half = _half_width(lanes, width, 0.0)
-    pl = _Placer([(path, half)], rng)
-    if variant == "train":
-        pl.along(path, side=1, offset=(half + 3, half + 12), spacing=(6, 16), kind="tree")
-        pl.along(path, side=-1, offset=(half + 3, half + 12), spacing=(6, 16), kind="tree")
-        pl.along(
-            path,
-            side=-1,
-            offset=(half + 1.5, half + 1.6),
-            spacing=(0, 0),
-            kind="fence",
-            start=40,
-            stop=260,
-        )
-        pl.along(path, side=1, offset=(half + 2, half + 3), spacing=(3, 8), kind="bush")
-        pl.along(path, side=1, offset=(half + 25, half + 40), spacing=(40, 90), kind="building")
-        background = "terrain"
-    else:
-        pl.along(path, side=1, offset=(half + 1.0, half + 1.1), spacing=(0, 0), kind="guard_rail")
-        pl.along(path, side=-1, offset=(half + 1.0, half + 1.1), spacing=(0, 0), kind="guard_rail")
-        pl.along(path, side=1, offset=(half + 4, half + 4.5), spacing=(0, 0), kind="wall")
-        pl.along(path, side=-1, offset=(half + 5, half + 20), spacing=(10, 25), kind="tree")
-        pl.along(path, side=-1, offset=(half + 3, half + 3.2), spacing=(30, 30), kind="pole")
-        background = "ground"
+    pl = _Placer([(path, _half_width(lanes, width, 0.0))], rng)
+    for row in rows:
+        row = dict(row)
+        pl.along(path, side=row.pop("side"), kind=row.pop("kind"), **row)
     nodes = (
         ("A", float(pts[0, 0]), float(pts[0, 1]), "priority"),
         ("B", float(pts[-1, 0]), float(pts[-1, 1]), "priority"),
     )
+    meta = {"lanes": lanes, "lane_width": width, "curve_amplitude": amplitude}
+    if traffic:
+        meta["traffic"] = traffic
     return TownSpec(
-        name=f"car_following-{variant}",
+        name=name,
         family="car_following",
         variant=variant,
         nodes=nodes,
         edges=tuple(edges),
         polys=tuple(pl.polys),
         background=background,
-        meta={"lanes": lanes, "lane_width": width, "curve_amplitude": amp},
+        meta=meta,
+    )
+
+
+def _side_row(side: int, *args, **kwargs) -> dict:
+    return {"side": side, **_row(*args, **kwargs)}
+
+
+def car_following_town(variant: str) -> TownSpec:
+    """A long two-way road: rural and curvy (train) or a wide mountain highway (test)."""
+    rng = np.random.default_rng(11 if variant == "train" else 12)
+    if variant == "train":
+        lanes, width, amp, wave = 1, 3.0, 18.0, 260.0
+        h = _half_width(lanes, width, 0.0)
+        rows = [
+            _side_row(1, "tree", h, (3, 12), (6, 16), start=0.0),
+            _side_row(-1, "tree", h, (3, 12), (6, 16), start=0.0),
+            _side_row(-1, "fence", h, (1.5, 1.6), (0, 0), start=40, stop=260),
+            _side_row(1, "bush", h, (2, 3), (3, 8), start=0.0),
+            _side_row(1, "building", h, (25, 40), (40, 90), start=0.0),
+        ]
+        background = "terrain"
+    else:
+        lanes, width, amp, wave = 2, 3.75, 8.0, 420.0
+        h = _half_width(lanes, width, 0.0)
+        rows = [
+            _side_row(1, "guard_rail", h, (1.0, 1.1), (0, 0), start=0.0),
+            _side_row(-1, "guard_rail", h, (1.0, 1.1), (0, 0), start=0.0),
+            _side_row(1, "wall", h, (4, 4.5), (0, 0), start=0.0),
+            _side_row(-1, "tree", h, (5, 20), (10, 25), start=0.0),
+            _side_row(-1, "pole", h, (3, 3.2), (30, 30), start=0.0),
+        ]
+        background = "ground"
+    return road_spec(
+        name=f"car_following-{variant}",
+        variant=variant,
+        lanes=lanes,
+        width=width,
+        amplitude=amp,
+        wavelength=wave,
+        speed=16.0,
+        rows=rows,
+        background=background,
+        rng=rng,
     )
 
 
@@ -304,8 +343,9 @@ def _junction_spec(
     mid: tuple[str, float] | None,
     roadside: dict[str, list[dict]],
     background: str,
-    seed: int,
+    seed: int | np.random.Generator,
     bridge_arm: str | None = None,
+    traffic: dict | None = None,
 ) -> TownSpec:
     nodes = [("C", 0.0, 0.0, "traffic_light" if tl else "priority")]
     edges: list[EdgeDef] = []
@@ -368,6 +408,7 @@ def _junction_spec(
             "sidewalk": sidewalk,
             "arms": {k: list(v) for k, v in arms.items()},
             "traffic_light": tl,
+            **({"traffic": traffic} if traffic else {}),
         },
     )
 
@@ -483,12 +524,19 @@ def dos_town(variant: str) -> TownSpec:
 _GENERATORS = {"car_following": car_following_town, "left_turn": left_turn_town, "dos": dos_town}
 
 
-def town_spec(family: str, variant: str) -> TownSpec:
-    """The spec of a town family's ``train`` or ``test`` variant."""
+def town_spec(family: str, variant: str | int) -> TownSpec:
+    """The spec of a town family's ``train`` or ``test`` variant, or of the town drawn from an
+    integer seed (:mod:`aegis.envs.town_draw`)."""
     if family not in _GENERATORS:
         raise ValueError(f"unknown town family {family!r}; valid: {sorted(_GENERATORS)}")
+    if not isinstance(variant, str):
+        from aegis.envs.town_draw import drawn_town  # the draw builds on this module
+
+        return drawn_town(family, variant)
     if variant not in VARIANTS:
-        raise ValueError(f"unknown town variant {variant!r}; valid: {list(VARIANTS)}")
+        raise ValueError(
+            f"unknown town variant {variant!r}; valid: {list(VARIANTS)} or an int seed >= 0"
+        )
     return _GENERATORS[family](variant)
 
 

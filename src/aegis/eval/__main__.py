@@ -1,4 +1,4 @@
-"""``python -m aegis.eval RUN_DIR [--town test|train] [--fixed-action 0.6] [--episodes N]
+"""``python -m aegis.eval RUN_DIR [--town test|train|unseen] [--fixed-action 0.6] [--episodes N]
 [--sampled]``: the run's kept actor evaluated; ``RUN_DIR/eval/<town>[-fixed0p6][-sampled]``
 ``.json`` and ``.md``."""
 
@@ -14,7 +14,12 @@ from aegis.eval.run import evaluate_run, output_tag, to_markdown, write
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m aegis.eval", description=__doc__.splitlines()[0])
     p.add_argument("run_dir", type=Path)
-    p.add_argument("--town", choices=("train", "test"), default="test")
+    p.add_argument(
+        "--town",
+        choices=("train", "test", "unseen"),
+        default="test",
+        help="unseen: --episodes towns drawn from the held-out seeds, one episode each",
+    )
     p.add_argument("--episodes", type=int, default=10, help="ignored in a DOS test town (20 cases)")
     p.add_argument("--fixed-action", type=float, default=None, help="e.g. 0.6 (the paper's)")
     p.add_argument(

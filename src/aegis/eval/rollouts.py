@@ -25,11 +25,13 @@ from aegis.envs.classes import NUM_CLASSES
 from aegis.envs.corruption import MaskCorruption
 from aegis.envs.scenarios import scenario_class
 from aegis.envs.scenarios.dos_common import EVAL_CASES
+from aegis.envs.town_draw import HELD_OUT_FROM
 from aegis.eval import attention_stats as A
 from aegis.trainers.factories import machine_grid, make_env, n_cameras
 
 log = logging.getLogger(__name__)
 
+EVAL_TOWNS = ("train", "test", "unseen")
 DRIVING = ("success", "collision", "timeout", "return", "travelled", "ttc", "steps")
 SIMILARITY = ("cc", "kl", "sim", "nss")
 
@@ -106,7 +108,10 @@ def rollouts(
 
     Args:
         cfg: the run's resolved config.
-        town: ``"train"`` or ``"test"``.
+        town: ``"train"`` (the run's training towns), ``"test"`` (the paper's unseen town) or
+            ``"unseen"``: ``episodes`` towns drawn from the held-out seeds
+            (:data:`~aegis.envs.town_draw.HELD_OUT_FROM` on), one episode each (DOS: the k-th
+            drives evaluation case ``5 + k mod 20``).
         episodes: episodes to drive (ignored in a DOS test town: its 20 evaluation cases).
         fixed_action: drive with this constant action instead of the policy's (the paper's
             fixed-action setting, throttle 0.6): every method then sees the same frames; the
@@ -120,19 +125,24 @@ def rollouts(
             ``seed``) instead of its deterministic action: for PPO the stochastic policy the
             objective trained; a TD3 actor is deterministic either way.
     """
-    if town not in ("train", "test"):
-        raise ValueError(f"town must be 'train' or 'test', got {town!r}")
+    if town not in EVAL_TOWNS:
+        raise ValueError(f"town must be one of {EVAL_TOWNS}, got {town!r}")
     dos = scenario_class(cfg["env"]["scenario"]).n_cases > 0  # DOS: its evaluation cases
     cases = EVAL_CASES if dos and town == "test" else (None,) * int(episodes)
+    towns: list[int] = []
+    if town == "unseen":
+        towns = [HELD_OUT_FROM + k for k in range(int(episodes))]
+        if dos:
+            cases = tuple(EVAL_CASES[k % len(EVAL_CASES)] for k in range(len(towns)))
     env = make_env(
         cfg,
-        town=town,
-        case="eval" if dos and town == "test" else None,
+        town=towns[0] if towns else town,
+        case="eval" if dos and town != "train" else None,
         fixed_action=fixed_action,
         attention=attention,
     )
     if seed is None:
-        seed = int(cfg["seed"]) + (10_000 if town == "test" else 20_000)
+        seed = int(cfg["seed"]) + {"test": 10_000, "train": 20_000, "unseen": 30_000}[town]
     try:
         if corruption:  # before frame stacking: each new frame is corrupted once
             env.insert_transform(0, MaskCorruption(level=corruption, seed=seed))
@@ -145,7 +155,9 @@ def rollouts(
             torch.manual_seed(seed)
         mode = ExplorationType.RANDOM if sampled else ExplorationType.DETERMINISTIC
         max_steps = episode_steps(env)
-        for case in cases:
+        for k, case in enumerate(cases):
+            if towns:
+                env.base_env.set_town(towns[k])
             if case is not None:
                 env.base_env.scenario.case = case
             with set_exploration_type(mode), torch.no_grad():

@@ -14,6 +14,8 @@ from aegis.reproduce.budget import (
     FIXED_ACTION,
     FRAMES,
     FREE_METHODS,
+    GEN_METHODS,
+    GEN_SCENARIOS,
     TD3_SCENARIOS,
     Context,
     dos_evals,
@@ -22,6 +24,7 @@ from aegis.reproduce.budget import (
     free_runs,
     record,
     summarise,
+    town_evals,
 )
 
 
@@ -237,6 +240,39 @@ def frames(ctx: Context) -> list[Path]:
     return stats.write_table(
         ctx.out / "frame_ablation", header, rows, records=recs, note=_note(ctx)
     )
+
+
+def generalisation(ctx: Context) -> list[Path]:
+    """Success of each kept actor on the unseen drawn towns and in the paper's test town,
+    against the number of towns it trained on; a table and a figure per scenario."""
+    from aegis.reproduce.figures import generalisation_curve
+
+    header = ["scenario", "training towns"]
+    for m in GEN_METHODS:
+        header += [f"{m}: unseen drawn towns", f"{m}: paper's test town"]
+    rows, recs, paths = [], [], []
+    for sc in GEN_SCENARIOS:
+        curve: dict[str, dict[str, list]] = {}
+        for n in ctx.budget.town_counts:
+            row = [sc, str(n)]
+            for m in GEN_METHODS:
+                for town in ("unseen", "test"):
+                    s = summarise(ctx, town_evals(ctx, sc, m, n, town), "success")
+                    row.append(stats.cell(s))
+                    recs.append(record(f"{sc} {n} towns", f"{m} {town}", s))
+                    curve.setdefault(f"{m} {town}", {"n": [], "mean": [], "lo": [], "hi": []})
+                    c = curve[f"{m} {town}"]
+                    c["n"].append(n)
+                    c["mean"].append(s["mean"])
+                    c["lo"].append(s["ci_low"])
+                    c["hi"].append(s["ci_high"])
+            rows.append(row)
+        paths += generalisation_curve(curve, ctx.out / f"generalisation_{sc}", title=sc)
+    note = _note(ctx, where=f"{ctx.budget.unseen_towns} unseen drawn towns and the test town")
+    return [
+        *stats.write_table(ctx.out / "generalisation", header, rows, records=recs, note=note),
+        *paths,
+    ]
 
 
 CURVE_METHODS = ("aegis", "vanilla")

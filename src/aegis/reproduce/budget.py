@@ -34,6 +34,9 @@ class Budget:
     td3_overrides: tuple[str, ...] = ()
     ppo_overrides: tuple[str, ...] = ()
     imitation_overrides: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+    #: generalisation: numbers of training towns, and unseen drawn towns per evaluation
+    town_counts: tuple[int, ...] = (1, 4, 16, 64)
+    unseen_towns: int = 50
 
 
 BUDGETS = {
@@ -45,6 +48,8 @@ BUDGETS = {
         episodes=2,
         seeds=1,
         corruption=(0.0, 0.2),
+        town_counts=(1, 4),
+        unseen_towns=2,
         td3_overrides=(
             "collector.init_random_frames=100",
             "bc.updates=20",
@@ -159,6 +164,27 @@ def record(row: str, col: str, s: dict[str, float]) -> dict[str, Any]:
 
 
 FRAMES = (1, 3, 5)
+
+#: the generalisation curve's scenarios and methods (car following and DOS2 are further
+#: scenarios of the same target, not planned yet: docs/reproduce.md)
+GEN_SCENARIOS = ("left_turn",)
+GEN_METHODS = ("aegis", "vanilla")
+
+
+def towns_override(n: int) -> str:
+    """The run override that trains on drawn towns 0 … n − 1."""
+    return "env.towns=[0]" if n == 1 else f"env.towns=0..{n - 1}"
+
+
+def town_runs(ctx: Context, scenario: str, method: str, n: int) -> list[RunSpec]:
+    return [ctx.td3(scenario, method, s, towns_override(n)) for s in ctx.seeds]
+
+
+def town_evals(ctx: Context, scenario: str, method: str, n: int, town: str) -> list[EvalSpec]:
+    """Each kept actor of :func:`town_runs` on ``unseen`` drawn towns (one episode each) or
+    the paper's ``test`` town."""
+    episodes = ctx.budget.unseen_towns if town == "unseen" else ctx.budget.episodes
+    return [EvalSpec(r, town=town, episodes=episodes) for r in town_runs(ctx, scenario, method, n)]
 
 
 def frame_evals(ctx: Context, scenario: str, frames: int) -> list[EvalSpec]:

@@ -100,3 +100,24 @@ def training_curves(curves: dict[str, dict[str, dict]], base: Path) -> list[Path
             ax.set_title(sc)
             ax.legend(fontsize=8)
     return save(fig, base)
+
+
+def generalisation_curve(
+    curve: dict[str, dict[str, list]], base: Path, *, title: str
+) -> list[Path]:
+    """Success against the number of training towns (log x), one line per
+    ``"{method} {town}"`` with its 95 % CI band: solid on the unseen drawn towns, dashed in
+    the paper's test town."""
+    fig, ax = _pyplot().subplots(figsize=(5.5, 4))
+    for label, c in curve.items():
+        method, town = label.split(" ", 1)
+        style = "-" if town == "unseen" else "--"
+        ax.plot(c["n"], c["mean"], style, marker="o", label=label, color=COLOURS.get(method))
+        ax.fill_between(c["n"], c["lo"], c["hi"], alpha=0.15, color=COLOURS.get(method))
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("training towns")
+    ax.set_ylabel("success")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    return save(fig, base)

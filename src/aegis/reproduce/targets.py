@@ -20,12 +20,15 @@ from aegis.reproduce.budget import (
     FIXED_ACTION,
     FRAMES,
     FREE_METHODS,
+    GEN_METHODS,
+    GEN_SCENARIOS,
     TD3_SCENARIOS,
     Context,
     all_evals,
     dos_evals,
     frame_evals,
     free_evals,
+    town_evals,
 )
 from aegis.reproduce.grid import EvalSpec, RunSpec
 
@@ -150,6 +153,23 @@ TARGETS: dict[str, Target] = {
             "Paper Fig. 4 and §Evaluation of Training Phase: AEGIS reaches the highest reward "
             "achieved by Vanilla in fewer episodes, 270 % faster in car following and 150 % "
             "faster in the left turn.",
+        ),
+        Target(
+            "generalisation",
+            "unseen-town success against the number of training towns (1, 4, 16, 64 drawn "
+            "towns), AEGIS and Vanilla TD3, left turn: 50 unseen drawn towns and the paper's "
+            "test town",
+            lambda ctx: [
+                e
+                for sc in GEN_SCENARIOS
+                for m in GEN_METHODS
+                for n in ctx.budget.town_counts
+                for town in ("unseen", "test")
+                for e in town_evals(ctx, sc, m, n, town)
+            ],
+            A.generalisation,
+            "Not in the paper (one CARLA training town); the paper's unseen-town success with "
+            "one training town: left turn AEGIS 0.65, Vanilla 0.33 (Tab. 1).",
         ),
         Target(
             "attention_video",

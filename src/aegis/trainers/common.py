@@ -25,6 +25,10 @@ log = logging.getLogger(__name__)
 #: config keys a resumed run must keep: changing one would make another run of the checkpoint
 #: (``network`` and ``env.frames``: another architecture, whose weights do not load)
 RESUME_FIXED = ("algo", "recipe", "method", "seed", "env.scenario", "env.frames", "network")
+#: keys added to the config after runs were made without them; their defaults keep what such
+#: a run did, so a stored config lacking them resumes (with a log line) instead of being
+#: refused as truncated
+ADDED_KEYS = ("collector.workers", "env.towns")
 
 
 class RunDirError(RuntimeError):
@@ -119,6 +123,10 @@ def resumed_config(
     path = run / "config.yaml"
     stored = load_config(algo, path=path)
     missing = _missing_keys(stored_raw(path), stored)
+    older = [k for k in missing if k in ADDED_KEYS]
+    if older:
+        log.info("%s predates %s: resuming with the defaults", path, ", ".join(older))
+    missing = [k for k in missing if k not in ADDED_KEYS]
     if missing:
         raise RunDirError(
             f"{str(path)!r} is incomplete (no {', '.join(missing[:5])}): truncated? "

@@ -28,6 +28,10 @@ _COMMON: dict[str, Any] = {
     "env": {
         "scenario": "left_turn",
         "town": "train",
+        # train on many towns: a list of towns / int seeds, "0..15" (ends included) or
+        # {range: [0, 16]}; every reset draws one (aegis.envs.town_draw). None: env.town.
+        # Seeds >= 1,000,000 are the unseen towns and are refused here.
+        "towns": None,
         "case": None,
         "frames": 3,
         "action_repeat": 1,  # SUMO steps (0.1 s) per policy decision
@@ -330,6 +334,22 @@ def _validate_workers(cfg: dict[str, Any]) -> None:
         )
 
 
+def training_towns(cfg: dict[str, Any]) -> list[str | int]:
+    """The towns a run trains on (``env.towns``, else ``env.town``); never the paper's test
+    town nor a held-out seed (``aegis.envs.town_draw.HELD_OUT_FROM``)."""
+    from aegis.envs.town_draw import HELD_OUT_FROM, parse_towns
+
+    e = cfg["env"]
+    towns = parse_towns(e["town"] if e["towns"] is None else e["towns"])
+    bad = [t for t in towns if t == "test" or (isinstance(t, int) and t >= HELD_OUT_FROM)]
+    if bad:
+        raise ValueError(
+            f"env.towns must not hold the unseen towns ('test', seeds >= {HELD_OUT_FROM:,}), "
+            f"got {bad[:5]!r}"
+        )
+    return towns
+
+
 def validate(cfg: dict[str, Any]) -> None:
     from aegis.trainers.factories import METHODS
 
@@ -369,6 +389,7 @@ def validate(cfg: dict[str, Any]) -> None:
     if enc not in CLASS_ENCODINGS:
         raise ValueError(f"network.class_encoding must be one of {CLASS_ENCODINGS}, got {enc!r}")
     _validate_workers(cfg)
+    training_towns(cfg)
     kl = cfg["optim"].get("target_kl")
     if kl is not None and not kl > 0:
         raise ValueError(f"optim.target_kl must be > 0 or None, got {kl!r}")

@@ -36,6 +36,7 @@ from aegis.models import (
 )
 from aegis.models.exploration import AccelerationGaussianModule, ConstantWarmup, ExpertWarmup
 from aegis.models.policy import AttentionEncoder, grid_shape
+from aegis.trainers.config import training_towns
 from aegis.trainers.replay import FrameStackReplay
 
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
@@ -49,7 +50,7 @@ def n_cameras(scenario: str) -> int:
 def make_env(
     cfg: dict[str, Any],
     *,
-    town: str | None = None,
+    town: str | int | None = None,
     case=None,
     fixed_action: float | None = None,
     attention: bool | None = None,
@@ -57,11 +58,15 @@ def make_env(
     """The TorchRL env with frame stacking (``CatFrames``) on ``pixels`` and the episode's
     decision count (``StepCounter``: ``step_count``, which the replay buffer stacks by).
     ``attention`` renders the 72×128 frames of the human-attention network (default: for
-    ``method: aegis`` only)."""
+    ``method: aegis`` only). ``town``: None or ``"train"`` — the run's training towns
+    (:func:`~aegis.trainers.config.training_towns`), else that town (an evaluation's)."""
     e = cfg["env"]
+    if town is None or town == "train":
+        towns = training_towns(cfg)
+        town = towns if len(towns) > 1 else towns[0]
     base = AegisEnv(
         e["scenario"],
-        town=town or e["town"],
+        town=town,
         case=e["case"] if case is None else case,
         config=e["scenario_config"] or None,
         fixed_action=fixed_action,

@@ -30,14 +30,14 @@ def scenario_class(name: str) -> type[Scenario]:
 def make_scenario(
     name: str,
     *,
-    town: str = "train",
+    town: str | int = "train",
     case: int | str | None = None,
     config: dict[str, Any] | None = None,
 ) -> Scenario:
     """Instantiate a scenario by name; DOS scenarios default to drawing a training case."""
     cls = scenario_class(name)
-    if town not in ("train", "test"):
-        raise ValueError(f"town must be 'train' or 'test', got {town!r}")
+    if isinstance(town, str) and town not in ("train", "test"):
+        raise ValueError(f"town must be 'train', 'test' or an int seed >= 0, got {town!r}")
     if cls.n_cases:
         return cls(town=town, case="train" if case is None else case, config=config)
     return cls(town=town, case=case, config=config)

@@ -74,7 +74,9 @@ class Scenario(ABC):
     """Base class of the six driving scenarios.
 
     Args:
-        town: ``"train"`` or ``"test"`` town of this scenario's family.
+        town: ``"train"`` or ``"test"`` town of this scenario's family, or an int seed of a
+            drawn town (:mod:`aegis.envs.town_draw`); a drawn town's traffic keys are applied
+            under ``config``.
         case: case index for case-table scenarios (DOS), else ``None``.
         config: overrides of :meth:`default_config` (unknown keys raise).
     """
@@ -89,11 +91,17 @@ class Scenario(ABC):
     pedestrians: ClassVar[bool] = False
 
     def __init__(
-        self, *, town: str = "train", case: int | None = None, config: dict[str, Any] | None = None
+        self,
+        *,
+        town: str | int = "train",
+        case: int | None = None,
+        config: dict[str, Any] | None = None,
     ) -> None:
-        self.config = deep_update(self.default_config(), config or {})
-        self.town_variant = town
-        self.files: TownFiles = build_town(town_spec(self.family, town))
+        spec = town_spec(self.family, town)
+        traffic = spec.meta.get("traffic", {})
+        self.config = deep_update(deep_update(self.default_config(), traffic), config or {})
+        self.town = town
+        self.files: TownFiles = build_town(spec)
         self.net = sumolib.net.readNet(str(self.files.net), withInternal=True)
         if self.n_cases:
             if case is None:
@@ -103,8 +111,16 @@ class Scenario(ABC):
         elif case is not None:
             raise ValueError(f"{self.name} has no cases, got case={case!r}")
         self.case = None if case is None else int(case)
-        self.path, self.path_lanes = route_path(self.net, self.ego_route(), self.ego_lane())
-        self.setup()
+        try:
+            self.path, self.path_lanes = route_path(self.net, self.ego_route(), self.ego_lane())
+            self.setup()
+        except (ValueError, RuntimeError) as e:
+            if isinstance(town, str):
+                raise
+            raise ValueError(
+                f"town seed {town!r} of the {self.family} family gives no drivable {self.name} "
+                f"scenario ({e}); use another seed"
+            ) from e
 
     @classmethod
     def default_config(cls) -> dict[str, Any]:

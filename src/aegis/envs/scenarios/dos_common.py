@@ -64,7 +64,11 @@ class DOSScenario(Scenario):
     ego_lane_index: ClassVar[int] = 1  # 1 = right driving lane, 2 = left
 
     def __init__(
-        self, *, town: str = "train", case: CaseSpec = "train", config: dict[str, Any] | None = None
+        self,
+        *,
+        town: str | int = "train",
+        case: CaseSpec = "train",
+        config: dict[str, Any] | None = None,
     ) -> None:
         self._case_spec = case
         super().__init__(town=town, case=0 if isinstance(case, str) else case, config=config)
