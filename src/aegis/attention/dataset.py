@@ -79,17 +79,26 @@ def load_dataset(root: str | Path) -> TensorDict:
     return td
 
 
+#: what a dataset's gaze is, by the card's ``gaze_kind``
+GAZE_SOURCES = {
+    "synthetic": "SYNTHETIC: simulated observers (aegis.attention.observers), not human "
+    "eye-tracking data",
+    "eye_tracker": "real eye-tracking import",
+    "mouse": "mouse-contingent attention recorded in the browser (blurred-window viewing, "
+    "aegis.attention.collect): a proxy for gaze, more dispersed than fixations",
+}
+#: card keys that describe where the gaze came from; a re-import keeps them
+SOURCE_KEYS = ("gaze_kind", "people", "replays")
+
+
 def write_card(root: Path, *, synthetic: bool, command: str, extra: dict | None = None) -> dict:
     td = load_dataset(root)
+    kind = (extra or {}).get("gaze_kind") or ("synthetic" if synthetic else "eye_tracker")
     card = {
         "name": "aegis gaze dataset",
         "synthetic": synthetic,
-        "gaze_source": (
-            "SYNTHETIC: simulated observers (aegis.attention.observers), not human "
-            "eye-tracking data"
-            if synthetic
-            else "real eye-tracking import"
-        ),
+        "gaze_kind": kind,
+        "gaze_source": GAZE_SOURCES[kind],
         "frames": int(td.shape[0]),
         "episodes": int(td["episode"].unique().numel()),
         "participants": sorted(int(x) for x in td["participant"].unique()),
@@ -97,6 +106,7 @@ def write_card(root: Path, *, synthetic: bool, command: str, extra: dict | None 
             SCENARIO_IDS[k]: v for k, v in Counter(td["scenario"].tolist()).items()
         },
         "frames_per_town": {TOWN_IDS[k]: v for k, v in Counter(td["town"].tolist()).items()},
+        "valid_gaze_frames": int(td["gaze_valid"].sum()),
         "frame_size": list(td["frame"].shape[1:]),
         "policy_frame_size": list(td["policy_frame"].shape[1:]),
         "made_with": command,
@@ -169,10 +179,15 @@ def import_gaze_csv(root: str | Path, csv_path: str | Path) -> dict:
     tmp = root / ".real_gaze.pt.tmp"
     torch.save({"gaze": torch.nan_to_num(gaze, nan=0.5), "valid": valid}, tmp)
     os.replace(tmp, root / "real_gaze.pt")
+    old = json.loads((root / "card.json").read_text()) if (root / "card.json").exists() else {}
     write_card(
         root,
         synthetic=False,
         command=f"import_gaze_csv({str(csv_path)!r})",
-        extra={"real_gaze_rows": len(seen), "real_gaze_matched": int(valid.sum())},
+        extra={
+            **{k: old[k] for k in SOURCE_KEYS if k in old and old[k] != "synthetic"},
+            "real_gaze_rows": len(seen),
+            "real_gaze_matched": int(valid.sum()),
+        },
     )
     return {"rows": len(seen), "matched": int(valid.sum()), "frames": td.shape[0]}

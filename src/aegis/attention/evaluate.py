@@ -1,5 +1,9 @@
 """Held-out evaluation: ``python -m aegis.attention.evaluate --data data/gaze --json out.json``.
 
+``--agreement``: the data are a recorded session's dataset (``aegis.attention.collect``);
+reports how its people agree with the synthetic observers on the same frames
+(:mod:`aegis.attention.agreement`: CC, SIM, KL, NSS).
+
 Learned model vs a centred Gaussian on the test split (participants 16–19 in the unseen test
 towns), like the paper's table: KL, NSS, SIM, CC, IG (bits per fixation; baseline = the
 centred Gaussian, so its own IG is 0), plus AUC-Judd.
@@ -15,6 +19,8 @@ from pathlib import Path
 import torch
 
 from aegis.attention import metrics as M
+from aegis.attention.agreement import KEYS as AKEYS
+from aegis.attention.agreement import agreement
 from aegis.attention.dataset import load_dataset
 from aegis.attention.gaze_maps import centred_gaussian
 from aegis.attention.model_io import load_human_attention
@@ -90,8 +96,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--max-frames", type=int, default=2000)
     p.add_argument("--reference", type=Path, default=None, help="e.g. the distillation teacher")
+    p.add_argument(
+        "--agreement", action="store_true", help="recorded people vs the synthetic observers"
+    )
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    if args.agreement:
+        res = agreement(args.data, weights=args.weights)
+        rows = [f"{'vs the recording':22s}" + "".join(f"{k:>9s}" for k in AKEYS)]
+        for name in ("synthetic_observers", "learned_network", "centred_gaussian"):
+            rows.append(f"{name:22s}" + "".join(f"{res[name][k]:9.3f}" for k in AKEYS))
+        log.info("%s\n%d frames", "\n".join(rows), res["frames"])
+        if args.json:
+            args.json.write_text(json.dumps(res, indent=1))
+        return 0
     res = evaluate(args.data, args.weights, max_frames=args.max_frames, reference=args.reference)
     rows = [f"{'':18s}" + "".join(f"{k:>9s}" for k in KEYS)]
     for name in [k for k in ("learned", "reference", "centred_gaussian") if k in res]:

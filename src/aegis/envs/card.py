@@ -24,6 +24,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from aegis.envs.core import DrivingCore
+from aegis.envs.pixel_driver import PixelDriver
+from aegis.envs.scenarios import make_scenario, scenario_class
+from aegis.envs.scenarios.dos_common import EVAL_CASES
+
 POLICIES = ("1.0", "0.6", "0.3", "0.0", "-1", "expert", "seen", "pixels")
 BLIND = ("1.0", "0.6", "0.3")
 MIN_BLIND_CRASH = 0.6
@@ -36,9 +41,6 @@ def runs_for(
     """(town, case, seed) of every episode: a named town runs ``episodes`` seeds (DOS: its 20
     evaluation cases); a list of drawn towns runs one episode each (DOS: the k-th town
     drives evaluation case ``5 + k mod 20``)."""
-    from aegis.envs.scenarios import scenario_class
-    from aegis.envs.scenarios.dos_common import EVAL_CASES
-
     dos = scenario_class(scenario).n_cases > 0
     out: list[tuple[str | int, int | None, int]] = []
     for k, town in enumerate(towns):
@@ -63,10 +65,6 @@ def drive(
     """One card row per policy: success / collision rates, mean return, the hidden actor's
     warning time [s] (DOS) and, for honesty, in how many episodes it was visible at the first
     frame (``visible_at_start``) and seen before it reached the conflict point (``seen``)."""
-    from aegis.envs.core import DrivingCore
-    from aegis.envs.pixel_driver import PixelDriver
-    from aegis.envs.scenarios import make_scenario
-
     runs = runs_for(scenario, towns, episodes=episodes)
     out = {
         p: {"goal": [], "collision": [], "return": [], "warning": [], "at_start": 0, "reached": 0}

@@ -13,7 +13,7 @@ import numpy as np
 
 from aegis.envs import classes as C
 from aegis.envs.geometry import bound_radius, corner_offsets, foot_radius
-from aegis.envs.towns import TownFiles
+from aegis.envs.town_build import TownFiles
 from aegis.envs.world import Actors
 
 log = logging.getLogger(__name__)

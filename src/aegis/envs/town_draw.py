@@ -23,7 +23,14 @@ from typing import Any
 
 import numpy as np
 
-from aegis.envs.towns import TownSpec, _half_width, _junction_spec, _row, _side_row, road_spec
+from aegis.envs.town_build import (
+    TownSpec,
+    half_width,
+    junction_spec,
+    road_spec,
+    row,
+    side_row,
+)
 
 #: seeds from here on are never trained on: the unseen towns
 HELD_OUT_FROM = 1_000_000
@@ -143,7 +150,7 @@ def _spacing(rng: np.random.Generator, spacing: tuple[float, float]) -> tuple[fl
 
 def _car_following(seed: int, rng: np.random.Generator) -> TownSpec:
     g = {k: _uniform(rng, v) for k, v in GEOMETRY["car_following"].items()}
-    h = _half_width(g["lanes"], g["lane_width"], 0.0)
+    h = half_width(g["lanes"], g["lane_width"], 0.0)
     rows = []
     for kind in _kinds("car_following", rng):
         _, offset, spacing = ROADSIDE["car_following"][kind]
@@ -152,7 +159,7 @@ def _car_following(seed: int, rng: np.random.Generator) -> TownSpec:
             start = float(rng.uniform(0.0, 120.0)) if kind == "fence" else 0.0
             stop = start + float(rng.uniform(150.0, 400.0)) if kind == "fence" else None
             rows.append(
-                _side_row(side, kind, h, offset, _spacing(rng, spacing), start=start, stop=stop)
+                side_row(side, kind, h, offset, _spacing(rng, spacing), start=start, stop=stop)
             )
     return road_spec(
         name=f"car_following-s{seed}",
@@ -172,7 +179,7 @@ def _car_following(seed: int, rng: np.random.Generator) -> TownSpec:
 def _junction(family: str, seed: int, rng: np.random.Generator) -> TownSpec:
     g = {k: _uniform(rng, v) for k, v in GEOMETRY[family].items() if k != "bridge"}
     lanes, width, sw = g["lanes"], g["lane_width"], g["sidewalk"]
-    edge = _half_width(lanes, width, sw)
+    edge = half_width(lanes, width, sw)
     if family == "left_turn":
         arms = {
             "S": (-90.0, 90.0),
@@ -194,8 +201,8 @@ def _junction(family: str, seed: int, rng: np.random.Generator) -> TownSpec:
         _, offset, spacing = ROADSIDE[family][kind]
         start = round(float(rng.uniform(8.0, 16.0)), 2)
         stop = round(start + float(rng.uniform(25.0, 110.0)), 2) if kind == "fence" else None
-        rows.append(_row(kind, edge, offset, _spacing(rng, spacing), start=start, stop=stop))
-    return _junction_spec(
+        rows.append(row(kind, edge, offset, _spacing(rng, spacing), start=start, stop=stop))
+    return junction_spec(
         name=f"{family}-s{seed}",
         family=family,
         variant="seed",

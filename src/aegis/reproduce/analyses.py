@@ -245,8 +245,6 @@ def frames(ctx: Context) -> list[Path]:
 def generalisation(ctx: Context) -> list[Path]:
     """Success of each kept actor on the unseen drawn towns and in the paper's test town,
     against the number of towns it trained on; a table and a figure per scenario."""
-    from aegis.reproduce.figures import generalisation_curve
-
     header = ["scenario", "training towns"]
     for m in GEN_METHODS:
         header += [f"{m}: unseen drawn towns", f"{m}: paper's test town"]
@@ -267,7 +265,7 @@ def generalisation(ctx: Context) -> list[Path]:
                     c["lo"].append(s["ci_low"])
                     c["hi"].append(s["ci_high"])
             rows.append(row)
-        paths += generalisation_curve(curve, ctx.out / f"generalisation_{sc}", title=sc)
+        paths += figures.generalisation_curve(curve, ctx.out / f"generalisation_{sc}", title=sc)
     note = _note(ctx, where=f"{ctx.budget.unseen_towns} unseen drawn towns and the test town")
     return [
         *stats.write_table(ctx.out / "generalisation", header, rows, records=recs, note=note),

@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 from aegis.envs.scenarios import SCENARIOS
+from aegis.envs.town_draw import HELD_OUT_FROM, parse_towns
 
 _COMMON: dict[str, Any] = {
     # reward: learns from the reward alone (the paper's method class; nothing reads a
@@ -337,8 +338,6 @@ def _validate_workers(cfg: dict[str, Any]) -> None:
 def training_towns(cfg: dict[str, Any]) -> list[str | int]:
     """The towns a run trains on (``env.towns``, else ``env.town``); never the paper's test
     town nor a held-out seed (``aegis.envs.town_draw.HELD_OUT_FROM``)."""
-    from aegis.envs.town_draw import HELD_OUT_FROM, parse_towns
-
     e = cfg["env"]
     towns = parse_towns(e["town"] if e["towns"] is None else e["towns"])
     bad = [t for t in towns if t == "test" or (isinstance(t, int) and t >= HELD_OUT_FROM)]

@@ -1,0 +1,111 @@
+"""Deterministic replay episodes for recording people's attention.
+
+A replay is one scenario episode driven by the scripted driver from a seed, with every
+attention camera's 72×128 class-id frames (exactly the frames a training run renders for the
+human-attention network), the policy's 45×80 frames, the actions and speeds, and the gaze of
+the 20 synthetic observers on the same frames (for the agreement between people and the
+simulation, :mod:`aegis.attention.agreement`). Replays are cached as one ``.npz`` per episode
+(written atomically), so every participant of a study sees the same frames.
+"""
+
+from __future__ import annotations
+
+import os
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from aegis.attention.observers import GazeObserver, participants
+from aegis.envs.core import ATTENTION_SIZE, DrivingCore
+from aegis.envs.scenarios import make_scenario, scenario_class
+
+REPLAY_KEYS = ("attention", "policy", "action", "speed", "obs_camera", "obs_gaze")
+
+
+def replay_dir(root: Path, scenario: str, town: str, seed: int, max_steps: int) -> Path:
+    return Path(root) / "replays" / f"{scenario}-{town}-seed{seed}-steps{max_steps}"
+
+
+def episode_seed(scenario: str, town: str, seed: int, episode: int) -> int:
+    """The env seed of replay ``episode`` (the same in every study with these settings)."""
+    return int(zlib.crc32(f"replay/{scenario}/{town}/{seed}/{episode}".encode()))
+
+
+def _drive(core: DrivingCore, scenario: str, town: str, seed: int, k: int, max_steps: int):
+    s = episode_seed(scenario, town, seed, k)
+    observers = [
+        GazeObserver(p, core.att_raster.cameras, seed=s + 7 * i)
+        for i, p in enumerate(participants())
+    ]
+    obs, _ = core.reset(s)
+    rows: dict[str, list] = {key: [] for key in REPLAY_KEYS}
+    for _ in range(max_steps):
+        a = core.world.actors
+        lead = None if core.lead_index is None else int(a.inst[core.lead_index])
+        dist = {
+            int(i): float(d)
+            for i, d in zip(a.inst, np.linalg.norm(a.xy - core.world.ego.xy, axis=1), strict=True)
+        }
+        cams, gaze = [], []
+        for o in observers:
+            c, g = o.step(
+                obs["attention_pixels"], obs["attention_instance"], lead_inst=lead, dist=dist
+            )
+            cams.append(c)
+            gaze.append(g)
+        action = core.expert_action()
+        rows["attention"].append(obs["attention_pixels"])
+        rows["policy"].append(obs["pixels"])
+        rows["action"].append(action)
+        rows["speed"].append(core.world.ego.speed)
+        rows["obs_camera"].append(cams)
+        rows["obs_gaze"].append(gaze)
+        obs, _, term, trunc, _ = core.step(action)
+        if term or trunc:
+            break
+    return {
+        "attention": np.asarray(rows["attention"], dtype=np.uint8),
+        "policy": np.asarray(rows["policy"], dtype=np.uint8),
+        "action": np.asarray(rows["action"], dtype=np.float32),
+        "speed": np.asarray(rows["speed"], dtype=np.float32),
+        "obs_camera": np.asarray(rows["obs_camera"], dtype=np.int8),
+        "obs_gaze": np.asarray(rows["obs_gaze"], dtype=np.float32),
+    }
+
+
+def make_replays(
+    root: Path, *, scenario: str, town: str, seed: int, episodes: int, max_steps: int
+) -> list[Path]:
+    """The replay episodes' files, recorded now where missing (each atomically)."""
+    folder = replay_dir(root, scenario, town, seed, max_steps)
+    paths = [folder / f"episode-{k:04d}.npz" for k in range(episodes)]
+    todo = [k for k, p in enumerate(paths) if not p.exists()]
+    if not todo:
+        return paths
+    folder.mkdir(parents=True, exist_ok=True)
+    dos = scenario_class(scenario).n_cases > 0
+    case = ("train" if town == "train" else "eval") if dos else None
+    core = DrivingCore(
+        make_scenario(scenario, town=town, case=case), attention_size=ATTENTION_SIZE, instance=True
+    )
+    try:
+        for k in todo:
+            ep = _drive(core, scenario, town, seed, k, max_steps)
+            tmp = paths[k].with_name(f".{paths[k].stem}.tmp.npz")
+            np.savez_compressed(tmp, **ep)
+            os.replace(tmp, paths[k])
+    finally:
+        core.close()
+    return paths
+
+
+def load_replay(path: Path) -> dict[str, np.ndarray]:
+    """One replay episode; a damaged file says which and why."""
+    try:
+        with np.load(path) as z:
+            return {k: z[k] for k in REPLAY_KEYS}
+    except Exception as err:
+        raise RuntimeError(
+            f"replay {str(path)!r} is corrupt: {err}; delete it to re-record"
+        ) from err
