@@ -184,3 +184,39 @@ def test_session_refuses_bad_input_and_skips_repeats(tmp_path):
         s.close()
     with pytest.raises(ValueError, match="other settings"):
         Session(tmp_path, Settings("left_turn", "train", "P01", episodes=2, max_steps=5))
+
+
+def test_a_policys_evaluation_replays_frame_for_frame(tmp_path):
+    """``--replay EVAL.json``: the policy's episodes from their seeds and actions, at every
+    0.1 s step — at each decision the frame the evaluation rendered."""
+    import numpy as np
+    import torch
+    import yaml
+
+    from aegis.attention.replays import load_replay, policy_replays
+    from aegis.eval.rollouts import evaluate_policy
+    from aegis.trainers.config import load_config
+    from aegis.trainers.factories import make_td3_actor
+
+    torch.manual_seed(0)
+    cfg = load_config("td3", scenario="left_turn", overrides=[("method", "vanilla")])
+    actor = make_td3_actor(cfg)
+    frames = []
+    from aegis.eval import rollouts as R
+
+    for _, r in R.rollouts(cfg, actor, town="train", episodes=1, attention=True):
+        frames.append(r["attention_pixels"].numpy())
+    res = evaluate_policy(cfg, actor, town="train", episodes=1, attention=False)
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "config.yaml").write_text(yaml.safe_dump(cfg))
+    ev = tmp_path / "train.json"
+    ev.write_text(json.dumps({**res, "run_dir": str(tmp_path / "run"), "scenario": "left_turn"}))
+    paths, meta = policy_replays(tmp_path, ev, max_steps=400)
+    assert meta["town"] == "train" and len(paths) == 1
+    rep = load_replay(paths[0])
+    repeat = cfg["env"]["action_repeat"]
+    decisions = len(res["episodes"][0]["actions"])
+    assert len(frames[0]) == decisions
+    for k in range(decisions):
+        assert np.array_equal(rep["attention"][k * repeat], frames[0][k]), k
+    assert rep["attention"].shape[0] > (decisions - 1) * repeat

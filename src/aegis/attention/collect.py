@@ -5,7 +5,8 @@
 
 Serves a local page (the standard library's HTTP server; nothing leaves the machine) that
 plays deterministic replays (:mod:`aegis.attention.replays`: the scripted driver from fixed
-seeds, the frames a training run renders) in the policy cameras' semantic classes, upscaled,
+seeds, or with ``--replay EVAL.json`` a policy's evaluation episodes; the frames a training
+run renders) in the policy cameras' semantic classes, upscaled,
 at ``--fps``, **blurred outside a sharp window that follows the mouse** (SALICON's
 mouse-contingent viewing): the participant moves the mouse to what they need to see. One row
 per (episode, frame) — the mouse position while the frame was shown, normalised to the
@@ -52,7 +53,7 @@ from aegis.attention.dataset import (
     write_card,
     write_shard,
 )
-from aegis.attention.replays import load_replay, make_replays
+from aegis.attention.replays import load_replay, make_replays, policy_replays
 from aegis.envs.classes import PALETTE
 
 log = logging.getLogger(__name__)
@@ -78,6 +79,9 @@ class Settings:
     window: float = 0.1
     blur: float = 3.0
     scale: int = 6
+    #: an evaluation JSON of ``python -m aegis.eval``: replay that policy's episodes instead
+    #: of the scripted driver's (``episodes`` and ``seed`` are then the evaluation's)
+    replay: str | None = None
 
 
 class Session:
@@ -100,14 +104,22 @@ class Session:
         self.dir = self.out / s.participant / f"{s.scenario}-{s.town}"
         self.csv = self.dir / "gaze.csv"
         self.lock = threading.Lock()
-        self.paths = make_replays(
-            self.out,
-            scenario=s.scenario,
-            town=s.town,
-            seed=s.seed,
-            episodes=s.episodes,
-            max_steps=s.max_steps,
-        )
+        if s.replay is None:
+            self.paths = make_replays(
+                self.out,
+                scenario=s.scenario,
+                town=s.town,
+                seed=s.seed,
+                episodes=s.episodes,
+                max_steps=s.max_steps,
+            )
+        else:
+            self.paths, meta = policy_replays(self.out, Path(s.replay), max_steps=s.max_steps)
+            if (meta["scenario"], meta["town"]) != (s.scenario, s.town):
+                raise ValueError(
+                    f"{s.replay!r} holds {meta['scenario']} episodes in the {meta['town']} "
+                    f"town, not {s.scenario} in {s.town}"
+                )
         self.lengths, self.cameras = [], 0
         for p in self.paths:
             r = load_replay(p)
@@ -352,6 +364,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--window", type=float, default=d.window, help="sharp radius / camera width")
     p.add_argument("--blur", type=float, default=d.blur, help="blur σ [frame pixels]")
     p.add_argument("--scale", type=int, default=d.scale, help="screen pixels per frame pixel")
+    p.add_argument(
+        "--replay",
+        default=None,
+        help="a policy's evaluation JSON (python -m aegis.eval RUN --town train): its episodes",
+    )
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8765, help="0: any free port")
     p.add_argument("--finish", action="store_true", help="build the dataset from the CSV, exit")
@@ -368,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         window=args.window,
         blur=args.blur,
         scale=args.scale,
+        replay=args.replay,
     )
     try:
         session = Session(args.out, settings)

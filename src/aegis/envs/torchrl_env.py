@@ -217,7 +217,9 @@ class AegisEnv(EnvBase):
             town = self.towns[int(self._rng.integers(len(self.towns)))]
             if town != self._town:
                 self._switch_town(town)
-        obs, info = self.core.reset(int(self._rng.integers(0, 2**31 - 1)))
+        #: the core's seed of this episode: with the actions, it replays the episode exactly
+        self.episode_seed = int(self._rng.integers(0, 2**31 - 1))
+        obs, info = self.core.reset(self.episode_seed)
         d = self._obs_td(obs, info)
         false = torch.zeros(1, dtype=torch.bool, device=self.device)
         d.update(done=false, terminated=false.clone(), truncated=false.clone())

@@ -82,7 +82,14 @@ def evaluate_policy(cfg: dict[str, Any], actor, *, attention: bool = True, **set
     grid, cameras = machine_grid(cfg), n_cameras(cfg["env"]["scenario"])
     rows: list[dict[str, Any]] = []
     for case, r in rollouts(cfg, actor, attention=attention, **setting):
-        row: dict[str, Any] = {"case": case, **episode_metrics(r)}
+        row: dict[str, Any] = {
+            "case": case,
+            # with the actions the episode replays exactly (aegis.attention.collect --replay)
+            "episode_seed": r.get_non_tensor("episode_seed"),
+            "episode_town": r.get_non_tensor("episode_town"),
+            "actions": [round(float(a), 5) for a in r["action"].reshape(-1)],
+            **episode_metrics(r),
+        }
         if attention:
             row.update(attention_metrics(r, grid=grid, cameras=cameras))
         rows.append(row)
@@ -162,6 +169,8 @@ def rollouts(
                 env.base_env.scenario.case = case
             with set_exploration_type(mode), torch.no_grad():
                 r = env.rollout(max_steps, actor, break_when_any_done=True)
+            r.set_non_tensor("episode_seed", env.base_env.episode_seed)
+            r.set_non_tensor("episode_town", env.base_env.town)
             yield case, r
     finally:
         env.close()
