@@ -87,7 +87,7 @@ def evaluate_policy(cfg: dict[str, Any], actor, *, attention: bool = True, **set
             # with the actions the episode replays exactly (aegis.attention.collect --replay)
             "episode_seed": r.get_non_tensor("episode_seed"),
             "episode_town": r.get_non_tensor("episode_town"),
-            "actions": [round(float(a), 5) for a in r["action"].reshape(-1)],
+            "actions": [float(a) for a in r["action"].reshape(-1)],  # exact: replays need them
             **episode_metrics(r),
         }
         if attention:
