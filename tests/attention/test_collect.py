@@ -4,6 +4,7 @@ must be marked, the CSV must import and train a network; a killed server resumes
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import re
@@ -11,6 +12,7 @@ import shutil
 import signal
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -31,14 +33,40 @@ def _chromium() -> str:
     return path
 
 
-def _serve(out: Path) -> tuple[subprocess.Popen, str]:
+@contextlib.contextmanager
+def _serving(out: Path) -> Iterator[tuple[subprocess.Popen, str]]:
+    """The recorder running in a subprocess (port 0: any free one), and its URL."""
     cmd = [sys.executable, "-m", "aegis.attention.collect", *SETTINGS, "--out", str(out), *SMALL]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
-    for line in proc.stderr:
-        m = re.search(r"serving (http://\S+)", line)
-        if m:
-            return proc, m[1]
-    raise RuntimeError(f"the recorder did not start (exit {proc.wait()})")
+    try:
+        for line in proc.stderr:
+            m = re.search(r"serving (http://\S+)", line)
+            if m:
+                yield proc, m[1]
+                return
+        raise RuntimeError(f"the recorder did not start (exit {proc.wait()})")
+    finally:
+        proc.terminate()
+        proc.wait()
+
+
+@contextlib.contextmanager
+def _page(url: str):
+    """The recorder's page in headless Chromium."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=_chromium(), args=FLAGS)
+        page = browser.new_page(viewport={"width": 1000, "height": 700})
+        page.goto(url)
+        yield page
+        browser.close()
+
+
+def _start(page) -> dict:
+    """Press Start; the canvas's box."""
+    page.click("#start")
+    return page.locator("#stage").bounding_box()
 
 
 def _rows(out: Path) -> list[dict]:
@@ -46,41 +74,34 @@ def _rows(out: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+def _recorded(out: Path) -> tuple[list[dict], list[tuple[int, int]], dict]:
+    """The CSV's rows, their (episode, frame) keys and the session sidecar."""
+    rows = _rows(out)
+    session = json.loads((out / "P01" / "left_turn-train" / "session.json").read_text())
+    return rows, [(int(r["episode"]), int(r["frame"])) for r in rows], session
+
+
 def _point(box: dict, fx: float, fy: float) -> tuple[float, float]:
     return box["x"] + fx * box["width"], box["y"] + fy * box["height"]
 
 
-def _expected(fx: float, fy: float, scale: int = 6) -> tuple[float, float]:
+def _expected(fx: float, fy: float) -> tuple[float, float]:
     """The normalised gaze the page should write for a pointer at (fx, fy) of the canvas."""
-    return (fx * 128 * scale / scale - 0.5) / 127, (fy * 72 * scale / scale - 0.5) / 71
+    return (fx * 128 - 0.5) / 127, (fy * 72 - 0.5) / 71
 
 
 def test_a_session_in_chromium_records_the_mouse_path_and_trains(tmp_path):
-    from playwright.sync_api import sync_playwright
-
-    chromium = _chromium()
-    proc, url = _serve(tmp_path)
+    _chromium()
     a, b = (0.25, 0.4), (0.7, 0.6)
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=chromium, args=FLAGS)
-            page = browser.new_page(viewport={"width": 1000, "height": 700})
-            page.goto(url)
-            page.click("#start")
-            box = page.locator("#stage").bounding_box()
-            page.mouse.move(*_point(box, *a))
-            page.wait_for_function("window.aegis.episode >= 2")
-            page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] + 100)
-            page.wait_for_function("window.aegis.episode >= 3")
-            page.mouse.move(*_point(box, *b))
-            page.wait_for_function("window.aegis.done", timeout=60_000)
-            browser.close()
-    finally:
-        proc.terminate()
-        proc.wait()
-    rows = _rows(tmp_path)
-    keys = [(int(r["episode"]), int(r["frame"])) for r in rows]
-    session = json.loads((tmp_path / "P01" / "left_turn-train" / "session.json").read_text())
+    with _serving(tmp_path) as (_, url), _page(url) as page:
+        box = _start(page)
+        page.mouse.move(*_point(box, *a))
+        page.wait_for_function("window.aegis.episode >= 2")
+        page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] + 100)
+        page.wait_for_function("window.aegis.episode >= 3")
+        page.mouse.move(*_point(box, *b))
+        page.wait_for_function("window.aegis.done", timeout=60_000)
+    rows, keys, session = _recorded(tmp_path)
     frames = session["episode_frames"]
     assert sorted(keys) == [(e, t) for e, n in enumerate(frames) for t in range(n)]
     assert len(set(keys)) == len(keys), "no frame twice"
@@ -124,43 +145,21 @@ def test_a_session_in_chromium_records_the_mouse_path_and_trains(tmp_path):
 
 
 def test_a_killed_server_resumes_without_losing_or_repeating_rows(tmp_path):
-    from playwright.sync_api import sync_playwright
-
-    chromium = _chromium()
-    proc, url = _serve(tmp_path)
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=chromium, args=FLAGS)
-        page = browser.new_page(viewport={"width": 1000, "height": 700})
-        page.goto(url)
-        page.click("#start")
-        box = page.locator("#stage").bounding_box()
-        page.mouse.move(*_point(box, 0.5, 0.5))
+    _chromium()
+    with _serving(tmp_path) as (proc, url), _page(url) as page:
+        page.mouse.move(*_point(_start(page), 0.5, 0.5))
         page.wait_for_function("window.aegis.episode >= 1 && window.aegis.posted >= 20")
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        browser.close()
     before = _rows(tmp_path)
     path = tmp_path / "P01" / "left_turn-train" / "gaze.csv"
     with open(path, "a") as fh:
         fh.write("1,7,0.5")  # a row cut by the kill
-    proc, url = _serve(tmp_path)
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=chromium, args=FLAGS)
-            page = browser.new_page(viewport={"width": 1000, "height": 700})
-            page.goto(url)
-            assert "resuming" in page.inner_text("#plan")
-            page.click("#start")
-            box = page.locator("#stage").bounding_box()
-            page.mouse.move(*_point(box, 0.5, 0.5))
-            page.wait_for_function("window.aegis.done", timeout=60_000)
-            browser.close()
-    finally:
-        proc.terminate()
-        proc.wait()
-    rows = _rows(tmp_path)
-    keys = [(int(r["episode"]), int(r["frame"])) for r in rows]
-    session = json.loads(path.with_name("session.json").read_text())
+    with _serving(tmp_path) as (_, url), _page(url) as page:
+        assert "resuming" in page.inner_text("#plan")
+        page.mouse.move(*_point(_start(page), 0.5, 0.5))
+        page.wait_for_function("window.aegis.done", timeout=60_000)
+    rows, keys, session = _recorded(tmp_path)
     frames = session["episode_frames"]
     assert len(keys) == len(set(keys)) == sum(frames), "every frame once"
     assert rows[: len(before)] == before, "the rows before the kill are kept as they were"
@@ -194,7 +193,7 @@ def test_a_policys_evaluation_replays_frame_for_frame(tmp_path):
     import yaml
 
     from aegis.attention.replays import load_replay, policy_replays
-    from aegis.eval.rollouts import evaluate_policy
+    from aegis.eval.rollouts import evaluate_policy, rollouts
     from aegis.trainers.config import load_config
     from aegis.trainers.factories import make_td3_actor
 
@@ -202,9 +201,7 @@ def test_a_policys_evaluation_replays_frame_for_frame(tmp_path):
     cfg = load_config("td3", scenario="left_turn", overrides=[("method", "vanilla")])
     actor = make_td3_actor(cfg)
     frames = []
-    from aegis.eval import rollouts as R
-
-    for _, r in R.rollouts(cfg, actor, town="train", episodes=1, attention=True):
+    for _, r in rollouts(cfg, actor, town="train", episodes=1, attention=True):
         frames.append(r["attention_pixels"].numpy())
     res = evaluate_policy(cfg, actor, town="train", episodes=1, attention=False)
     (tmp_path / "run").mkdir()

@@ -208,3 +208,16 @@ class GazeObserver:
         g = point + self._offset + noise
         g = np.clip(g, 0.0, [cam.width - 1, cam.height - 1])
         return k, g / np.array([cam.width - 1, cam.height - 1])
+
+
+def privileged_inputs(core) -> tuple[int | None, dict[int, float]]:
+    """What an observer reads of the simulator (``core``: an
+    :class:`~aegis.envs.core.DrivingCore`): the in-path actor's instance id (or None) and
+    every actor's distance from the ego [m] by instance id."""
+    a = core.world.actors
+    lead = None if core.lead_index is None else int(a.inst[core.lead_index])
+    dist = {
+        int(i): float(d)
+        for i, d in zip(a.inst, np.linalg.norm(a.xy - core.world.ego.xy, axis=1), strict=True)
+    }
+    return lead, dist

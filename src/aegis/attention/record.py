@@ -22,7 +22,12 @@ from tqdm import tqdm
 
 from aegis.attention.dataset import SCENARIO_IDS, TOWN_IDS, shard_dirs, write_card, write_shard
 from aegis.attention.drivers import HumanDriver
-from aegis.attention.observers import GazeObserver, participant_table, participants
+from aegis.attention.observers import (
+    GazeObserver,
+    participant_table,
+    participants,
+    privileged_inputs,
+)
 from aegis.envs.core import ATTENTION_SIZE, DrivingCore
 from aegis.envs.scenarios import make_scenario, scenario_class
 
@@ -38,12 +43,7 @@ def record_episode(
     driver.reset()
     rows = {k: [] for k in ("frame", "policy_frame", "gaze", "camera", "action", "speed")}
     for _ in range(max_steps):
-        a = core.world.actors
-        lead = None if core.lead_index is None else int(a.inst[core.lead_index])
-        dist = {
-            int(i): float(d)
-            for i, d in zip(a.inst, np.linalg.norm(a.xy - core.world.ego.xy, axis=1), strict=True)
-        }
+        lead, dist = privileged_inputs(core)
         k, g = observer.step(
             obs["attention_pixels"], obs["attention_instance"], lead_inst=lead, dist=dist
         )

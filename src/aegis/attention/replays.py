@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from aegis.attention.observers import GazeObserver, participants
+from aegis.attention.observers import GazeObserver, participants, privileged_inputs
 from aegis.envs.core import ATTENTION_SIZE, DrivingCore
 from aegis.envs.scenarios import make_scenario, scenario_class
 
@@ -47,12 +47,7 @@ def _drive(
     obs, _ = core.reset(s)
     rows: dict[str, list] = {key: [] for key in REPLAY_KEYS}
     for _ in range(max_steps):
-        a = core.world.actors
-        lead = None if core.lead_index is None else int(a.inst[core.lead_index])
-        dist = {
-            int(i): float(d)
-            for i, d in zip(a.inst, np.linalg.norm(a.xy - core.world.ego.xy, axis=1), strict=True)
-        }
+        lead, dist = privileged_inputs(core)
         cams, gaze = [], []
         for o in observers:
             c, g = o.step(
