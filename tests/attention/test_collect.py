@@ -217,3 +217,43 @@ def test_a_policys_evaluation_replays_frame_for_frame(tmp_path):
     for k in range(decisions):
         assert np.array_equal(rep["attention"][k * repeat], frames[0][k]), k
     assert rep["attention"].shape[0] > (decisions - 1) * repeat
+
+
+def test_recorded_rows_mixed_with_synthetic_observers_train_and_the_card_names_both(tmp_path):
+    """Without a browser: rows posted to a session, finished into a dataset, trained mixed
+    with a synthetic-observer dataset at a documented weight."""
+    from aegis.attention.dataset import write_card
+    from aegis.attention.record import record
+    from aegis.attention.train import load_sources
+
+    s = Session(
+        tmp_path / "people", Settings("left_turn", "train", "P02", episodes=5, max_steps=12)
+    )
+    try:
+        rows = [
+            {"episode": e, "frame": t, "x": 0.3 + 0.02 * t, "y": 0.5, "valid": t != 3,
+             "camera": 0, "timestamp": 0.1 * t}
+            for e, n in enumerate(s.lengths) for t in range(n)
+        ]  # fmt: skip
+        assert s.add(rows)["written"] == sum(s.lengths)
+        dataset = Path(s.finish()["dataset"])
+    finally:
+        s.close()
+    synthetic = tmp_path / "synthetic"
+    record(synthetic, scenarios=["left_turn"], towns=["train"], participant_ids=[0, 14],
+           episodes=1, max_steps=30)  # fmt: skip
+    write_card(synthetic, synthetic=True, command="test")
+    data, splits, sources = load_sources([dataset], synthetic)
+    assert set(data["episode"][splits["recorded_val"]].tolist()) == {4}, "every 5th clip validates"
+    assert [src["gaze_kind"] for src in sources] == ["mouse", "synthetic"]
+    out = train(
+        [dataset], tmp_path / "mixed.pt", width=4, epochs=1, frames_per_epoch=40, batch_size=8,
+        lr=1e-3, patience=1, seed=0, val_frames=20, synthetic=synthetic, synthetic_weight=0.25,
+    )  # fmt: skip
+    assert out["mixed"] and out["synthetic_weight"] == 0.25
+    card = Path(out["model_card"]).read_text()
+    assert (
+        "mouse-contingent" in card and "SYNTHETIC" in card and "25% of each epoch synthetic" in card
+    )
+    with pytest.raises(ValueError, match="is a recorded dataset"):
+        load_sources([synthetic], dataset)
