@@ -166,7 +166,7 @@ def record(row: str, col: str, s: dict[str, float]) -> dict[str, Any]:
 FRAMES = (1, 3, 5)
 
 #: the generalisation curve's scenarios and methods (car following and DOS2 are further
-#: scenarios of the same target, not planned yet: docs/reproduce.md)
+#: scenarios of the same target, not planned yet: docs/evaluation.md)
 GEN_SCENARIOS = ("left_turn",)
 GEN_METHODS = ("aegis", "vanilla")
 
