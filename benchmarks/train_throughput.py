@@ -33,14 +33,14 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.objectives import SoftUpdate, TD3Loss
 
-from aegis.envs.core import STATE_SIZE
-from aegis.trainers.config import load_config
-from aegis.trainers.factories import (
+from aegis.build import (
     make_ppo_loss,
     make_ppo_modules,
     make_td3_loss,
     make_td3_modules,
 )
+from aegis.config import load_config
+from aegis.envs.core import STATE_SIZE
 
 PAPER_NAIVE = "~13 updates/s (1 thread), ~15 (2 threads) for a plain PyTorch version (issue #4)"
 

@@ -193,9 +193,9 @@ def test_a_policys_evaluation_replays_frame_for_frame(tmp_path):
     import yaml
 
     from aegis.attention.replays import load_replay, policy_replays
+    from aegis.build import make_td3_actor
+    from aegis.config import load_config
     from aegis.eval.rollouts import evaluate_policy, rollouts
-    from aegis.trainers.config import load_config
-    from aegis.trainers.factories import make_td3_actor
 
     torch.manual_seed(0)
     cfg = load_config("td3", scenario="left_turn", overrides=[("method", "vanilla")])

@@ -360,7 +360,7 @@ def test_the_dos2_recipe_teacher_leaves_margin_to_the_time_limit(core_factory):
     """The DOS2 imitation YAML's teacher cruises at 12 m/s once past the crosswalk
     (``expert.cruise_past``) instead of 7: on train cases 0 and 1 it reaches the goal with
     ≥ 4 s of the 30 s limit to spare, where the default needs more than 28 s."""
-    from aegis.trainers.config import load_config
+    from aegis.config import load_config
 
     shipped = load_config("ppo", scenario="dos2", recipe="imitation")["env"]["scenario_config"]
     times = {}

@@ -11,6 +11,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
 
+from aegis.build import make_td3_loss, make_td3_modules
 from aegis.losses import (
     AttentionGuidanceLoss,
     CAMTarget,
@@ -18,7 +19,6 @@ from aegis.losses import (
     attention_kl,
     to_distribution,
 )
-from aegis.trainers.factories import make_td3_loss, make_td3_modules
 
 
 def _td(human, machine):
@@ -122,7 +122,7 @@ def test_ttc_mse_by_hand_and_zero_weight():
 def _td3_cfg() -> dict:
     """The TD3 defaults (the paper's networks: pixel critics, two of them), small and with
     a 2-update guidance window."""
-    from aegis.trainers.config import TD3_DEFAULTS
+    from aegis.config import TD3_DEFAULTS
 
     cfg = copy.deepcopy(TD3_DEFAULTS)
     cfg["network"].update(hidden=64, critic="pixels", shared_critic_encoder=False)
@@ -137,7 +137,7 @@ CFG = _td3_cfg()
 
 def _ppo_cfg(**loss) -> dict:
     """The PPO defaults (pixel value on a shared trunk), small, with ``loss`` overrides."""
-    from aegis.trainers.config import PPO_DEFAULTS
+    from aegis.config import PPO_DEFAULTS
 
     cfg = copy.deepcopy(PPO_DEFAULTS)
     cfg["env"]["scenario"] = "left_turn"
@@ -396,7 +396,7 @@ def test_cam_target_is_grad_cam_of_the_actor_encoder():
 
 
 def test_cam_method_runs_for_ppo():
-    from aegis.trainers.factories import make_ppo_loss, make_ppo_modules
+    from aegis.build import make_ppo_loss, make_ppo_modules
 
     cfg = {**_ppo_cfg(), "method": "cam"}
     actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
@@ -410,7 +410,7 @@ def _ppo_demo_cfg(weight: float, form: str = "mean") -> dict:
 
 
 def _ppo_demo_loss(weight: float, form: str = "mean"):
-    from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
+    from aegis.build import make_gae, make_ppo_loss, make_ppo_modules
 
     cfg = _ppo_demo_cfg(weight, form)
     actor, critic = make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,)))
@@ -493,7 +493,7 @@ def test_ppo_demo_brake_weight_is_a_weighted_mean_over_hard_brakes():
     with pytest.raises(ValueError, match="demo_brake_weight"):
         cfg = _ppo_demo_cfg(1.0)
         cfg["loss"]["demo_brake_weight"] = 0.0
-        from aegis.trainers.factories import make_ppo_loss, make_ppo_modules
+        from aegis.build import make_ppo_loss, make_ppo_modules
 
         make_ppo_loss(cfg, *make_ppo_modules(cfg, Bounded(-1.0, 1.0, (1,))))
 
@@ -589,7 +589,7 @@ def test_ppo_demo_term_on_a_sample_fits_the_mean_and_shrinks_the_spread():
 
 
 def test_ppo_demo_weight_decays_to_zero_and_is_checkpointed():
-    from aegis.trainers.factories import make_gae, make_ppo_loss, make_ppo_modules
+    from aegis.build import make_gae, make_ppo_loss, make_ppo_modules
 
     torch.manual_seed(0)
     _, _, loss = _ppo_demo_loss(2.0)

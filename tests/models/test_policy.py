@@ -90,7 +90,8 @@ def test_critic_values_of_several_actions_equal_one_forward_each(twin):
 
 @pytest.mark.parametrize("cameras", [1, 3])
 def test_token_cells_sit_on_the_tokens_receptive_fields(cameras):
-    from aegis.models.policy import AttentionEncoder, token_cells
+    from aegis.attention.tokens import token_cells
+    from aegis.models.policy import AttentionEncoder
 
     torch.manual_seed(0)
     enc = AttentionEncoder(frames=1, n_cameras=cameras)

@@ -9,20 +9,20 @@ import pytest
 import yaml
 from torchrl.data import Bounded
 
-from aegis.trainers.config import (
+from aegis.build import (
+    expert_labels,
+    make_ppo_loss,
+    make_ppo_modules,
+    make_td3_loss,
+    make_td3_modules,
+)
+from aegis.config import (
     CONFIG_DIR,
     apply_override,
     config_path,
     load_config,
     scripted_reads,
     training_towns,
-)
-from aegis.trainers.factories import (
-    expert_labels,
-    make_ppo_loss,
-    make_ppo_modules,
-    make_td3_loss,
-    make_td3_modules,
 )
 
 CONFIGS = sorted([*CONFIG_DIR.glob("*.yaml"), *(CONFIG_DIR / "imitation").glob("*.yaml")])
@@ -228,7 +228,7 @@ def test_a_built_wheel_ships_the_configs(tmp_path: Path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     code = (
-        "import aegis, pathlib; from aegis.trainers.config import load_config;"
+        "import aegis, pathlib; from aegis.config import load_config;"
         f"assert pathlib.Path(aegis.__file__).is_relative_to(pathlib.Path(r'{site}'));"
         "c = load_config('td3', scenario='left_turn'); print(c['env']['action_repeat'])"
     )

@@ -13,6 +13,7 @@ import pytest
 import torch
 import yaml
 
+from aegis.config import load_config
 from aegis.trainers.common import (
     CheckpointClock,
     RunDirError,
@@ -22,7 +23,6 @@ from aegis.trainers.common import (
     resumed_config,
     save_checkpoint,
 )
-from aegis.trainers.config import load_config
 
 
 def _cfg(run) -> dict:

@@ -17,7 +17,7 @@ class _Replay:
 def _run(n: int, policy_delay: int, train_actor: bool) -> tuple[int, int, int]:
     from torchrl.data import Bounded
 
-    from aegis.trainers.factories import make_td3_loss, make_td3_modules
+    from aegis.build import make_td3_loss, make_td3_modules
 
     torch.manual_seed(0)
     spec = Bounded(-1.0, 1.0, (1,))

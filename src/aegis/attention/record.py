@@ -28,7 +28,8 @@ from aegis.attention.observers import (
     participants,
     privileged_inputs,
 )
-from aegis.envs.core import ATTENTION_SIZE, DrivingCore
+from aegis.envs.camera import ATTENTION_SIZE
+from aegis.envs.core import DrivingCore
 from aegis.envs.scenarios import make_scenario, scenario_class
 
 log = logging.getLogger(__name__)

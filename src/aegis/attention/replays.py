@@ -20,7 +20,8 @@ import numpy as np
 import yaml
 
 from aegis.attention.observers import GazeObserver, participants, privileged_inputs
-from aegis.envs.core import ATTENTION_SIZE, DrivingCore
+from aegis.envs.camera import ATTENTION_SIZE
+from aegis.envs.core import DrivingCore
 from aegis.envs.scenarios import make_scenario, scenario_class
 
 REPLAY_KEYS = ("attention", "policy", "action", "speed", "obs_camera", "obs_gaze")

@@ -17,15 +17,15 @@ import torch
 from torchrl.envs.batched_envs import BatchedEnvBase
 
 from aegis.attention.model_io import load_human_attention
+from aegis.attention.tokens import token_cells
 from aegis.envs.transforms import AttentionMapTransform
-from aegis.models.policy import token_cells
 
 
 class HumanAttention(AttentionMapTransform):
     """Attach learned human attention maps.
 
     Args:
-        grid: the policy's token grid ``(h, w)`` (:func:`aegis.models.policy.token_cells`).
+        grid: the policy's token grid ``(h, w)`` (:func:`aegis.attention.tokens.token_cells`).
         weights: weights file (default: the shipped weights).
         in_key: the 72×128 frames ``(..., n_cameras, 72, 128)``.
         out_key: output key.

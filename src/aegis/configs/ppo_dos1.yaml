@@ -1,5 +1,5 @@
 # PPO on DOS1, from the reward alone (recipe: reward). Only what differs from the defaults
-# (aegis.trainers.config: the paper's PPO, SB3 defaults otherwise) is here; why each,
+# (aegis.config: the paper's PPO, SB3 defaults otherwise) is here; why each,
 # measured: docs/training.md "The reward-only recipe"
 recipe: reward
 total_frames: 49152

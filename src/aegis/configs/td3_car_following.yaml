@@ -1,5 +1,5 @@
 # TD3 on car following, from the reward alone (recipe: reward). Only what differs from the
-# defaults (aegis.trainers.config) is here; why each, measured: docs/training.md "The
+# defaults (aegis.config) is here; why each, measured: docs/training.md "The
 # reward-only recipe"
 recipe: reward
 total_frames: 16000

@@ -1,5 +1,5 @@
 # TD3 on the unprotected left turn, from the reward alone (recipe: reward). Only what differs
-# from the defaults (aegis.trainers.config: the paper's hyperparameters and the listed
+# from the defaults (aegis.config: the paper's hyperparameters and the listed
 # deviations) is here; why each, measured: docs/training.md "The reward-only recipe"
 recipe: reward
 total_frames: 16000

@@ -8,6 +8,10 @@ from functools import cached_property
 
 import numpy as np
 
+#: the policy's camera frame and the human-attention network's, (H, W) [px]
+POLICY_SIZE = (45, 80)
+ATTENTION_SIZE = (72, 128)
+
 
 @dataclass(frozen=True)
 class CameraSpec:

@@ -16,7 +16,7 @@ import libsumo
 import numpy as np
 
 from aegis.envs import classes as C
-from aegis.envs.camera import CameraSpec, rig
+from aegis.envs.camera import POLICY_SIZE, CameraSpec, rig
 from aegis.envs.geometry import oriented_boxes_overlap
 from aegis.envs.raster import Rasteriser
 from aegis.envs.scenarios.base import Scenario
@@ -26,8 +26,6 @@ from aegis.envs.world import Actors, EgoState, WorldSnapshot
 
 TTC_MAX = 5.0  # [s] (paper Eq. 4 clips to [0, 5])
 DISTANCE_MAX = 100.0  # [m] reported when nothing is in the ego's path
-POLICY_SIZE = (45, 80)  # (H, W) [px]
-ATTENTION_SIZE = (72, 128)  # (H, W) [px]
 #: observations an actor counts as seen after its last visible pixel (the policy's 3-frame stack)
 SEEN_MEMORY = 3
 #: the privileged low-dimensional state (:meth:`DrivingCore.state`): the nearest actors it

@@ -9,9 +9,10 @@ import numpy as np
 from gymnasium import spaces
 
 from aegis.envs import classes as C
-from aegis.envs.core import ATTENTION_SIZE, POLICY_SIZE, DrivingCore
+from aegis.envs.camera import ATTENTION_SIZE, POLICY_SIZE
+from aegis.envs.core import DrivingCore
+from aegis.envs.frames import compose_frame
 from aegis.envs.scenarios import make_scenario
-from aegis.viz.frames import compose_frame
 
 
 class DrivingEnv(gym.Env):

@@ -17,9 +17,9 @@ import cv2
 import numpy as np
 
 from aegis.envs.core import DrivingCore
+from aegis.envs.frames import compose_frame
 from aegis.envs.scenarios import SCENARIOS, make_scenario
 from aegis.envs.town_draw import parse_town
-from aegis.viz.frames import compose_frame
 
 log = logging.getLogger(__name__)
 

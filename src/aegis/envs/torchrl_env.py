@@ -23,10 +23,9 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from aegis.envs import classes as C
+from aegis.envs.camera import ATTENTION_SIZE, POLICY_SIZE
 from aegis.envs.core import (
-    ATTENTION_SIZE,
     DISTANCE_MAX,
-    POLICY_SIZE,
     STATE_SIZE,
     TTC_MAX,
     DrivingCore,

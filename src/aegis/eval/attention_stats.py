@@ -19,8 +19,8 @@ import math
 import torch
 
 from aegis.attention import metrics as M
+from aegis.attention.tokens import TOKEN_OFFSET, TOKEN_STRIDE
 from aegis.envs.classes import CLASS_NAMES, NUM_CLASSES
-from aegis.models.policy import TOKEN_OFFSET, TOKEN_STRIDE
 
 FIXATION_LEVEL = 0.5  # human-map cells at ≥ this share of the map's maximum count as fixated
 FOCUS_THRESHOLD = 0.1  # the paper's threshold on the min-max normalised attention
@@ -57,7 +57,7 @@ def token_classes(pixels: torch.Tensor, grid: tuple[int, int], *, n_cameras: int
     """Class composition of each token cell: ``pixels`` ``(T, n_cameras, H, W)`` class ids of
     the newest frame → ``(T, NUM_CLASSES, gh, gw)`` shares (each cell sums to 1). Token
     (i, j)'s cell is the 4×4 block at rows ``7 + 4i``, columns ``7 + 4j`` of the cameras side
-    by side (:func:`aegis.models.policy.token_cells`)."""
+    by side (:func:`aegis.attention.tokens.token_cells`)."""
     t, n, h, w = pixels.shape
     if n != n_cameras:
         raise ValueError(f"expected {n_cameras} cameras, got pixels of shape {tuple(pixels.shape)}")

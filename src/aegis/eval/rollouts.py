@@ -21,13 +21,14 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from aegis.attention import HumanAttention
+from aegis.build import machine_grid, make_env, n_cameras
 from aegis.envs.classes import NUM_CLASSES
 from aegis.envs.corruption import MaskCorruption
 from aegis.envs.scenarios import scenario_class
 from aegis.envs.scenarios.dos_common import EVAL_CASES
 from aegis.envs.town_draw import HELD_OUT_FROM
 from aegis.eval import attention_stats as A
-from aegis.trainers.factories import machine_grid, make_env, n_cameras
 
 log = logging.getLogger(__name__)
 
@@ -154,8 +155,6 @@ def rollouts(
         if corruption:  # before frame stacking: each new frame is corrupted once
             env.insert_transform(0, MaskCorruption(level=corruption, seed=seed))
         if attention:
-            from aegis.attention import HumanAttention
-
             env.append_transform(HumanAttention(grid=machine_grid(cfg)))
         env.set_seed(seed)
         if sampled:

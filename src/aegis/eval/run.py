@@ -9,8 +9,8 @@ from typing import Any
 import torch
 import yaml
 
+from aegis.build import make_ppo_modules, make_td3_actor
 from aegis.eval.rollouts import DRIVING, SIMILARITY, evaluate_policy
-from aegis.trainers.factories import make_ppo_modules, make_td3_actor
 
 WEIGHTS = "best_actor.pt"
 

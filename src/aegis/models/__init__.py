@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from aegis.attention.tokens import grid_shape
 from aegis.models.policy import (
     AttentionEncoder,
     AttentionPolicy,
@@ -9,7 +10,6 @@ from aegis.models.policy import (
     PPOTrunk,
     QValueNet,
     TwinQValueNet,
-    grid_shape,
     mlp,
 )
 from aegis.models.state_critic import StateTwinQ

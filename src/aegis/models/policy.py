@@ -22,38 +22,11 @@ import torch
 from tensordict.nn import AddStateIndependentNormalScale
 from torch import nn
 
+from aegis.attention.tokens import grid_shape
 from aegis.envs.classes import NUM_CLASSES
 
 TTC_RANGE = 5.0  # [s]
 SPEED_SCALE = 10.0  # [m/s]: the ego speed input is speed / SPEED_SCALE
-
-
-def grid_shape(height: int = 45, width: int = 80, n_cameras: int = 1) -> tuple[int, int]:
-    """Token grid of the encoder for an image of ``height`` × ``n_cameras·width`` [px]."""
-    h, w = height, width * n_cameras
-    for _ in range(2):
-        h, w = (h - 5) // 2, (w - 5) // 2
-    return h, w
-
-
-# token (i, j) of the unpadded k6/pool2/k6/pool2 CNN is centred on pixel (4i + 9, 4j + 9) of
-# its input and tokens tile it in 4-pixel steps: token cells [4i + 7, 4i + 11) × [4j + 7, 4j + 11)
-TOKEN_STRIDE, TOKEN_OFFSET = 4, 7
-
-
-def token_cells(maps: torch.Tensor, grid: tuple[int, int], height: int = 45) -> torch.Tensor:
-    """Average maps ``(B, 1, H', W')`` of a ``height``-row encoder input over each token's
-    cell: the maps are resampled to the encoder's pixel grid (``height`` × ``height·W'/H'``),
-    cropped to the tokens' cells and 4×4-averaged → ``(B, 1, *grid)``. Map mass outside every
-    token's cell (the outer 7 px) is dropped."""
-    h, w = height, round(height * maps.shape[-1] / maps.shape[-2])
-    gh, gw = grid
-    r0, c0 = TOKEN_OFFSET, TOKEN_OFFSET
-    if r0 + TOKEN_STRIDE * gh > h or c0 + TOKEN_STRIDE * gw > w:
-        raise ValueError(f"grid {grid!r} does not fit an encoder input of {h}×{w} px")
-    x = torch.nn.functional.interpolate(maps, size=(h, w), mode="area")
-    x = x[..., r0 : r0 + TOKEN_STRIDE * gh, c0 : c0 + TOKEN_STRIDE * gw]
-    return torch.nn.functional.avg_pool2d(x, TOKEN_STRIDE)
 
 
 def _side_by_side(

@@ -12,13 +12,13 @@ import sys
 import time
 from pathlib import Path
 
+from aegis.config import RECIPES
 from aegis.extras import REPRO_MODULES, MissingExtra, missing
 from aegis.reproduce.budget import BUDGETS, Context
 from aegis.reproduce.grid import execute
 from aegis.reproduce.report import write_report
 from aegis.reproduce.targets import TARGETS, plan
 from aegis.trainers.common import atomic_write_text, git_hash
-from aegis.trainers.config import RECIPES
 
 log = logging.getLogger("aegis.reproduce")
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aegis.eval import attention_video
 from aegis.reproduce import figures, stats
 from aegis.reproduce.budget import (
     DOS,
@@ -26,6 +27,7 @@ from aegis.reproduce.budget import (
     summarise,
     town_evals,
 )
+from aegis.reproduce.curves import episode_curves, episode_grid, speedup
 
 
 def free_action_table(ctx: Context) -> list[Path]:
@@ -280,8 +282,6 @@ def curves(ctx: Context) -> list[Path]:
     """The training-phase claim: per TD3 scenario, Vanilla's best seed-mean training return,
     the episodes Vanilla and AEGIS need to reach it, their ratio with a 95 % bootstrap CI
     over seeds, and the curves (return, survival distance, success vs training episodes)."""
-    from aegis.reproduce.curves import episode_curves, episode_grid, speedup
-
     header = [
         "scenario",
         "Vanilla's best mean training return",
@@ -325,13 +325,11 @@ def _episodes(x: float) -> str:
 
 
 def videos(ctx: Context, scenarios, methods, spec) -> list[Path]:
-    from aegis.viz.attention_video import record, write
-
     paths = []
     for sc in scenarios:
         runs = {m: spec(ctx, sc, m, ctx.seeds[0]).run_dir(ctx.root) for m in methods}
-        rec = record(runs, fixed_action=FIXED_ACTION, seed=10_000 + ctx.seeds[0])
-        paths += write(rec, ctx.out / f"{ctx_video_name(sc)}")
+        rec = attention_video.record(runs, fixed_action=FIXED_ACTION, seed=10_000 + ctx.seeds[0])
+        paths += attention_video.write(rec, ctx.out / f"{ctx_video_name(sc)}")
     return paths
 
 

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from aegis.config import load_config
 from aegis.reproduce import stats
 from aegis.reproduce.grid import EvalSpec, RunSpec
 
@@ -90,8 +91,6 @@ BUDGETS = {
 
 def shipped_frames(algo: str, scenario: str, recipe: str) -> int:
     """``total_frames`` of the recipe's shipped YAML for ``algo`` × ``scenario``."""
-    from aegis.trainers.config import load_config
-
     return int(load_config(algo, scenario=scenario, recipe=recipe)["total_frames"])
 
 

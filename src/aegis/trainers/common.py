@@ -18,7 +18,7 @@ import torch
 import yaml
 from torchrl.record.loggers import CSVLogger
 
-from aegis.trainers.config import load_config
+from aegis.config import load_config
 
 log = logging.getLogger(__name__)
 

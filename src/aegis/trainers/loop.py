@@ -17,11 +17,12 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from aegis.attention import HumanAttention
+from aegis.build import machine_grid
 from aegis.envs.transforms import AttentionMapTransform, RandomAttention
 from aegis.eval.rollouts import episode_metrics, episode_steps, evaluate_policy
 from aegis.eval.run import report, write
 from aegis.trainers.common import Loggers, RunDirError, WorkerDied
-from aegis.trainers.factories import machine_grid
 
 log = logging.getLogger(__name__)
 
@@ -81,8 +82,6 @@ def attention_transform(cfg: dict[str, Any]) -> AttentionMapTransform | None:
     if method == "random":
         return RandomAttention(grid=grid, seed=cfg["seed"])
     if method == "aegis":
-        from aegis.attention import HumanAttention
-
         return HumanAttention(grid=grid, frames=cfg["env"]["frames"])
     return None  # Vanilla, BC; CAM's target is computed in the loss (CAMTarget)
 

@@ -20,6 +20,16 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
 from tqdm import tqdm
 
+from aegis.build import (
+    make_collect_env,
+    make_demo_buffer,
+    make_env,
+    make_gae,
+    make_ppo_loss,
+    make_ppo_modules,
+    make_ppo_warmup,
+    set_torch_threads,
+)
 from aegis.models.policy import PPOPolicyHead
 from aegis.trainers.common import (
     Loggers,
@@ -30,16 +40,6 @@ from aegis.trainers.common import (
     save_checkpoint,
     seed_everything,
     trainable,
-)
-from aegis.trainers.factories import (
-    make_collect_env,
-    make_demo_buffer,
-    make_env,
-    make_gae,
-    make_ppo_loss,
-    make_ppo_modules,
-    make_ppo_warmup,
-    set_torch_threads,
 )
 from aegis.trainers.loop import (
     action_metrics,

@@ -19,6 +19,15 @@ from torchrl.collectors import Collector
 from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
+from aegis.build import (
+    expert_warmup,
+    make_env,
+    make_replay,
+    make_td3_loss,
+    make_td3_modules,
+    module_warmup,
+    set_torch_threads,
+)
 from aegis.trainers.common import (
     CheckpointClock,
     Loggers,
@@ -29,15 +38,6 @@ from aegis.trainers.common import (
     save_checkpoint,
     seed_everything,
     trainable,
-)
-from aegis.trainers.factories import (
-    expert_warmup,
-    make_env,
-    make_replay,
-    make_td3_loss,
-    make_td3_modules,
-    module_warmup,
-    set_torch_threads,
 )
 from aegis.trainers.loop import (
     action_metrics,

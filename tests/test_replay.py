@@ -11,8 +11,8 @@ from torchrl.collectors import Collector
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import CatFrames, Compose, EnvBase, StepCounter, TransformedEnv
 
+from aegis.replay import FrameStackReplay
 from aegis.trainers.multistep import MultiStepReturns
-from aegis.trainers.replay import FrameStackReplay
 
 
 class _Ticker(EnvBase):

@@ -195,7 +195,9 @@ PPO_DEFAULTS["network"] = {
 }
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
-#: network.class_encoding values (factories.class_groups)
+#: the methods (paper Table 1 and baselines)
+METHODS = ("aegis", "vanilla", "cam", "random", "bc")
+#: network.class_encoding values (aegis.build.class_groups)
 CLASS_ENCODINGS = ("id", "groups")
 RECIPES = ("reward", "imitation")
 #: exploration.space values (TD3's exploration noise)
@@ -203,7 +205,7 @@ NOISE_SPACES = ("action", "acceleration")
 #: network.critic values: what the critic (TD3) or the value head (PPO) reads
 CRITIC_INPUTS = ("pixels", "state")
 #: the shipped YAMLs (package data: a wheel install has them too)
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
 def _merge(base: dict, over: dict, path: str = "") -> dict:
@@ -350,8 +352,6 @@ def training_towns(cfg: dict[str, Any]) -> list[str | int]:
 
 
 def validate(cfg: dict[str, Any]) -> None:
-    from aegis.trainers.factories import METHODS
-
     if cfg["method"] not in METHODS:
         raise ValueError(f"unknown method {cfg['method']!r}; valid: {list(METHODS)}")
     if cfg["env"]["scenario"] not in SCENARIOS:

@@ -1,5 +1,5 @@
 """``make_*`` factories: config → library objects (TorchRL sota layout). A config here is
-always a resolved one (``aegis.trainers.config.load_config``: every key present), so keys are
+always a resolved one (``aegis.config.load_config``: every key present), so keys are
 read as ``cfg[...]``, with no fallbacks of their own to disagree with the defaults."""
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ from torchrl.modules import (
 )
 from torchrl.objectives.value import GAE
 
+from aegis.attention.tokens import grid_shape
+from aegis.config import METHODS, training_towns
 from aegis.envs.camera import rig
 from aegis.envs.classes import CLASS_GROUPS
 from aegis.envs.core import STATE_SIZE
@@ -35,11 +37,9 @@ from aegis.models import (
     mlp,
 )
 from aegis.models.exploration import AccelerationGaussianModule, ConstantWarmup, ExpertWarmup
-from aegis.models.policy import AttentionEncoder, grid_shape
-from aegis.trainers.config import training_towns
-from aegis.trainers.replay import FrameStackReplay
+from aegis.models.policy import AttentionEncoder
+from aegis.replay import FrameStackReplay
 
-METHODS = ("aegis", "vanilla", "cam", "random", "bc")
 ACTOR_OUT = ["action", "ttc_pred", "machine_attention", "action_preact"]
 
 
@@ -59,7 +59,7 @@ def make_env(
     decision count (``StepCounter``: ``step_count``, which the replay buffer stacks by).
     ``attention`` renders the 72×128 frames of the human-attention network (default: for
     ``method: aegis`` only). ``town``: None or ``"train"`` — the run's training towns
-    (:func:`~aegis.trainers.config.training_towns`), else that town (an evaluation's)."""
+    (:func:`~aegis.config.training_towns`), else that town (an evaluation's)."""
     e = cfg["env"]
     if town is None or town == "train":
         towns = training_towns(cfg)
@@ -355,7 +355,7 @@ def make_gae(cfg: dict[str, Any], critic) -> GAE:
 
 
 def machine_grid(cfg: dict[str, Any]) -> tuple[int, int]:
-    return grid_shape(45, 80, n_cameras(cfg["env"]["scenario"]))
+    return grid_shape(n_cameras=n_cameras(cfg["env"]["scenario"]))
 
 
 #: what a TD3 update reads of a stored transition (besides the frames the replay stacks)

@@ -13,11 +13,14 @@ from typing import Any
 import cv2
 import numpy as np
 
+from aegis.attention.tokens import TOKEN_OFFSET, TOKEN_STRIDE
+from aegis.envs.camera import POLICY_SIZE
 from aegis.envs.classes import colorize
-from aegis.models.policy import TOKEN_OFFSET, TOKEN_STRIDE
+from aegis.eval.rollouts import rollouts
+from aegis.eval.run import load_actor
 
 COLOURS_BGR = [(40, 40, 220), (60, 170, 60), (200, 120, 30), (0, 140, 255), (160, 60, 160)]
-ENCODER_HEIGHT = 45  # the policy's frames [px]; the attention maps live on their token grid
+ENCODER_HEIGHT = POLICY_SIZE[0]  # the attention maps live on the policy frame's token grid
 
 
 def record(
@@ -26,9 +29,6 @@ def record(
     """One fixed-action episode per method (same seed, so the same frames): ``frames``
     (T, n_cameras, 72, 128) class ids, ``human`` (T, gh, gw), and per method its ``machine``
     attention (T, gh, gw) and ``action`` (T,)."""
-    from aegis.eval.rollouts import rollouts
-    from aegis.eval.run import load_actor
-
     out: dict[str, Any] = {"methods": {}}
     for name, run in runs.items():
         cfg, actor, _ = load_actor(run)
