@@ -216,7 +216,8 @@ def ego_limits(cfg: dict[str, Any]) -> dict[str, float]:
     """The scenario's ego limits (``max_accel``, ``max_brake`` [m/s²], ``max_speed``) with the
     run's ``env.scenario_config`` overrides."""
     ego = dict(SCENARIOS[cfg["env"]["scenario"]].default_config()["ego"])
-    ego.update((cfg["env"].get("scenario_config") or {}).get("ego", {}))
+    over = cfg["env"]["scenario_config"]
+    ego.update(over["ego"] if "ego" in over else {})
     return ego
 
 

@@ -256,9 +256,14 @@ def apply_override(cfg: dict, dotted: str, raw: str) -> None:
 
 def config_path(algo: str, scenario: str, recipe: str = "reward") -> Path:
     """The shipped YAML of a recipe: ``configs/{algo}_{scenario}.yaml`` (reward) or
-    ``configs/{recipe}/{algo}_{scenario}.yaml``."""
+    ``configs/{recipe}/{algo}_{scenario}.yaml``; where a scenario has none of its own, its
+    family's (``configs/ppo_dos.yaml`` for every DOS scenario)."""
     folder = CONFIG_DIR if recipe == "reward" else CONFIG_DIR / recipe
-    return folder / f"{algo}_{scenario}.yaml"
+    own = folder / f"{algo}_{scenario}.yaml"
+    if own.exists() or scenario not in SCENARIOS:
+        return own
+    family = folder / f"{algo}_{SCENARIOS[scenario].family}.yaml"
+    return family if family.exists() else own
 
 
 def load_config(
@@ -357,6 +362,11 @@ def validate(cfg: dict[str, Any]) -> None:
     if cfg["env"]["scenario"] not in SCENARIOS:
         raise ValueError(
             f"unknown scenario {cfg['env']['scenario']!r}; valid scenarios: {sorted(SCENARIOS)}"
+        )
+    if not isinstance(cfg["env"]["scenario_config"], dict):
+        raise ValueError(
+            "env.scenario_config is a mapping of scenario config overrides, "
+            f"got {cfg['env']['scenario_config']!r}"
         )
     if cfg["total_frames"] <= 0:
         raise ValueError(f"total_frames must be > 0, got {cfg['total_frames']!r}")

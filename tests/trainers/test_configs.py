@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,7 @@ from aegis.build import (
 )
 from aegis.config import (
     CONFIG_DIR,
+    DEFAULTS,
     apply_override,
     config_path,
     load_config,
@@ -70,7 +72,8 @@ def test_config_instantiates(path: Path):
     algo = path.stem.split("_", 1)[0]
     cfg = load_config(algo, path=path)
     assert cfg["recipe"] == ("imitation" if path.parent.name == "imitation" else "reward")
-    assert cfg["env"]["scenario"] in path.stem
+    # a scenario's own YAML names it; a family's (ppo_dos) leaves it to --scenario
+    assert path.stem.endswith(f"_{cfg['env']['scenario']}") or path.stem.endswith("_dos")
     if algo == "td3":
         actor, critic, _explore = make_td3_modules(cfg, SPEC)
         loss = make_td3_loss(cfg, actor, critic, SPEC)
@@ -292,3 +295,39 @@ def test_a_state_critic_reads_state_and_the_policy_pixels():
     assert value.in_keys == ["state"]
     with pytest.raises(ValueError, match=r"network\.critic must be one of"):
         load_config("td3", overrides=[("network.critic", "lidar")])
+
+
+FROZEN = Path(__file__).resolve().parents[1] / "data" / "resolved_configs.json"
+
+
+def test_every_shipped_recipe_resolves_as_the_frozen_copy():
+    """The resolved config of every shipped (algo, scenario, recipe), as frozen before the
+    YAMLs were trimmed to what differs from the defaults (tests/data/resolved_configs.json).
+    A change that alters a resolved config must update the copy on purpose."""
+    frozen = json.loads(FROZEN.read_text())
+    assert sorted(frozen) == sorted(
+        f"{a} {s} {r}" for a, s in SHIPPED for r in ("reward", "imitation")
+    )
+    for key, want in frozen.items():
+        algo, scenario, recipe = key.split()
+        assert load_config(algo, scenario=scenario, recipe=recipe) == want, key
+
+
+def test_every_yaml_key_differs_from_its_default():
+    """A shipped YAML holds only what differs from the defaults (a restated default is how
+    defaults drift apart)."""
+    for path in sorted(CONFIG_DIR.rglob("*.yaml")):
+        if "sweeps" in path.parts:
+            continue
+        base = DEFAULTS[path.name.split("_")[0]]
+        restated = []
+
+        def walk(data: dict, default: dict, prefix: str) -> None:
+            for k, v in data.items():
+                if isinstance(v, dict) and k != "scenario_config":
+                    walk(v, default[k], f"{prefix}{k}.")
+                elif k in default and default[k] == v and k not in ("recipe", "scenario"):
+                    restated.append(prefix + k)
+
+        walk(yaml.safe_load(path.read_text()), base, "")
+        assert not restated, f"{path.name} restates defaults: {restated}"

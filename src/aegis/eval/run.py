@@ -9,7 +9,9 @@ from typing import Any
 import torch
 import yaml
 
+from aegis import config
 from aegis.build import make_ppo_modules, make_td3_actor
+from aegis.config import DEFAULTS
 from aegis.eval.rollouts import DRIVING, SIMILARITY, evaluate_policy
 
 WEIGHTS = "best_actor.pt"
@@ -24,9 +26,10 @@ def load_config(run: Path) -> dict[str, Any]:
         cfg = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
         raise ValueError(f"{str(path)!r} is not valid YAML: {err}") from err
-    if not isinstance(cfg, dict) or cfg.get("algo") not in ("td3", "ppo"):
+    if not isinstance(cfg, dict) or "algo" not in cfg or cfg["algo"] not in DEFAULTS:
         raise ValueError(f"{str(path)!r} is not a trainer's config (no algo td3/ppo)")
-    return cfg
+    # onto the defaults: a run directory from before a key was added still loads
+    return config.load_config(cfg["algo"], path=path)
 
 
 def load_actor(run: Path) -> tuple[dict[str, Any], torch.nn.Module, dict[str, Any]]:

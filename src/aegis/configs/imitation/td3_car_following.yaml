@@ -1,18 +1,11 @@
-# TD3 on the car-following scenario: the paper's hyperparameters (docs/training.md) except τ, the
-# decision every 4 SUMO steps, and learning from the scripted driver's demonstrations (warm-up,
-# cloned start, TD3+BC term on every transition with the scripted driver's label — DAgger-style;
-# README "Training", docs/training.md)
+# TD3 on car following, # learning from the scripted driver's demonstrations (recipe: imitation — RL from a privileged
+# driver's labels, a different method class from the paper's): a warm-up driven by it, a cloned
+# start, and a TD3+BC term on every transition with its label (DAgger-style). Only what
+# differs from the defaults (aegis.config: the paper's hyperparameters) is here; docs/training.md
 recipe: imitation
-method: aegis
 total_frames: 16000  # 8,000 warm-up + clone, then 8,000 of TD3 (docs/training.md)
-env: {scenario: car_following, town: train, frames: 3, action_repeat: 4}
-network: {channels: [6, 16], d: 12, hidden: 256, shared_critic_encoder: true}
-collector: {frames_per_batch: 50, init_random_frames: 8000, warmup: expert, warmup_noise: 0.5}
-replay_buffer: {size: 38400, batch_size: 16}
-bc: {pretrain: true, updates: 3000, lr: 0.001, batch_size: 64, critic_updates: 2000}
-optim: {lr_actor: 0.0005, lr_critic: 0.0002, lr_decay: 0.995, utd_ratio: 1.0, tau: 0.005}
-exploration: {sigma_init: 0.5, sigma_end: 0.05, annealing_frames: 20000}
-loss: {alpha: 0.05, beta: 0.1, guidance_updates: 500, kl_direction: human_machine, gamma: 0.95,
-       policy_noise: 0.2, noise_clip: 0.5, policy_delay: 1, n_steps: 3, preact_l2: 0.001,
-       demo_bc: 0.4, demo_q_filter: false, demo_all: true}
+env: {scenario: car_following}
+collector: {init_random_frames: 8000, warmup: expert}
+bc: {pretrain: true}
+loss: {demo_bc: 0.4, demo_q_filter: false, demo_all: true}
 eval: {every_frames: 2000, episodes: 10}
