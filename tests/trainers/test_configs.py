@@ -313,21 +313,25 @@ def test_every_shipped_recipe_resolves_as_the_frozen_copy():
         assert load_config(algo, scenario=scenario, recipe=recipe) == want, key
 
 
+def _restated(data: dict, default: dict, prefix: str = "") -> list[str]:
+    """The keys of a YAML mapping equal to their defaults (a scenario's name and the recipe
+    label excepted: they say what the file is)."""
+    out = []
+    for k, v in data.items():
+        if isinstance(v, dict) and k != "scenario_config":
+            out += _restated(v, default[k], f"{prefix}{k}.")
+        elif k in default and default[k] == v and k not in ("recipe", "scenario"):
+            out.append(prefix + k)
+    return out
+
+
 def test_every_yaml_key_differs_from_its_default():
     """A shipped YAML holds only what differs from the defaults (a restated default is how
     defaults drift apart)."""
+    assert _restated({"optim": {"epochs": 10}}, DEFAULTS["ppo"]) == ["optim.epochs"]
     for path in sorted(CONFIG_DIR.rglob("*.yaml")):
         if "sweeps" in path.parts:
             continue
         base = DEFAULTS[path.name.split("_")[0]]
-        restated = []
-
-        def walk(data: dict, default: dict, prefix: str) -> None:
-            for k, v in data.items():
-                if isinstance(v, dict) and k != "scenario_config":
-                    walk(v, default[k], f"{prefix}{k}.")
-                elif k in default and default[k] == v and k not in ("recipe", "scenario"):
-                    restated.append(prefix + k)
-
-        walk(yaml.safe_load(path.read_text()), base, "")
+        restated = _restated(yaml.safe_load(path.read_text()), base)
         assert not restated, f"{path.name} restates defaults: {restated}"
