@@ -19,7 +19,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("attention",),  # human attention, the token grid
     ("models",),
     ("losses",),
-    ("config", "replay"),  # the config schema and defaults; the frame-stack replay buffer
+    ("config_keys", "replay"),  # what each config key means; the frame-stack replay buffer
+    ("config",),  # the config's defaults, loading, validation and reference
     ("build",),  # config → envs, actors, critics, losses, buffers
     ("eval",),
     ("trainers",),

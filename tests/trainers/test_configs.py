@@ -22,10 +22,14 @@ from aegis.config import (
     DEFAULTS,
     apply_override,
     config_path,
+    flat_defaults,
     load_config,
+    main,
+    reference,
     scripted_reads,
     training_towns,
 )
+from aegis.config_keys import MEANINGS
 
 CONFIGS = sorted([*CONFIG_DIR.glob("*.yaml"), *(CONFIG_DIR / "imitation").glob("*.yaml")])
 SWEEPS = sorted((CONFIG_DIR / "sweeps").glob("*.yaml"))
@@ -335,3 +339,24 @@ def test_every_yaml_key_differs_from_its_default():
         base = DEFAULTS[path.name.split("_")[0]]
         restated = _restated(yaml.safe_load(path.read_text()), base)
         assert not restated, f"{path.name} restates defaults: {restated}"
+
+
+def test_every_config_key_has_a_meaning_and_docs_config_md_is_current():
+    """aegis.config_keys names every key of both trainers' defaults (and nothing else), and
+    docs/config.md is what ``python -m aegis.config --list --markdown`` prints."""
+    keys = set(flat_defaults("td3")) | set(flat_defaults("ppo"))
+    assert keys - set(MEANINGS) == set(), "keys without a meaning"
+    assert set(MEANINGS) - keys == set(), "meanings of keys that do not exist"
+    doc = Path(__file__).resolve().parents[2] / "docs" / "config.md"
+    assert doc.read_text() == reference(), (
+        "docs/config.md is stale: python -m aegis.config --list --markdown > docs/config.md"
+    )
+    for key in ("env.towns", "loss.alpha", "optim.utd_ratio"):
+        assert f"| `{key}` |" in doc.read_text()
+
+
+def test_config_list_prints_every_key(capsys):
+    main(["--list"])
+    out = capsys.readouterr().out
+    assert "loss.alpha  (td3=0.05, ppo=0.05)" in out
+    assert "replay_buffer.batch_size  (td3=16)" in out
