@@ -5,7 +5,7 @@
 # a LayerNorm trunk; a policy std on a schedule (0.5 -> 0.1, not learned); a first batch driven
 # by the scripted driver that counts only what the cameras showed, cloned into the policy; and
 # that driver's action on every collected state as a demonstration term over all the states so
-# far, its hard brakes weighted 4 (DAgger-style) (docs/training.md "PPO on DOS")
+# far, its hard brakes weighted 4 (DAgger-style) (docs/lab-notebook.md "PPO on DOS")
 recipe: imitation
 total_frames: 8192
 env: {action_repeat: 4, teacher: seen}

@@ -5,7 +5,7 @@
 # by the scripted driver that counts only what the cameras showed, cloned into the policy; and
 # that driver's action on every collected state as a demonstration term over all the states so
 # far, its hard brakes weighted 4 (DAgger-style); and the class ids one-hot in groups, not one
-# scalar channel, so that a few pedestrian pixels stand out (docs/training.md "PPO on DOS")
+# scalar channel, so that a few pedestrian pixels stand out (docs/lab-notebook.md "PPO on DOS")
 recipe: imitation
 total_frames: 8192
 env: {scenario: dos1, action_repeat: 4, teacher: seen}

@@ -6,7 +6,7 @@
 # that driver's action on every collected state as a demonstration term over all the states so
 # far, its hard brakes weighted 4 (DAgger-style); the class ids one-hot in groups, not one
 # scalar channel, so that a few pedestrian pixels stand out; and that driver cruising at 12 m/s
-# once past the crosswalk, not 7: at 7 it needed 27-29 s of the 30 s limit (docs/training.md
+# once past the crosswalk, not 7: at 7 it needed 27-29 s of the 30 s limit (docs/lab-notebook.md
 # "PPO on DOS")
 recipe: imitation
 total_frames: 8192
