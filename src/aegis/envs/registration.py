@@ -4,19 +4,22 @@ from __future__ import annotations
 
 import gymnasium
 
-ENV_IDS: dict[str, str] = {
-    "aegis/CarFollowing-v0": "car_following",
-    "aegis/LeftTurn-v0": "left_turn",
-    "aegis/DOS1-v0": "dos1",
-    "aegis/DOS2-v0": "dos2",
-    "aegis/DOS3-v0": "dos3",
-    "aegis/DOS4-v0": "dos4",
-}
+from aegis.envs.scenarios import SCENARIOS
+
+
+def env_ids() -> dict[str, str]:
+    """Gymnasium id → scenario name, as each scenario class declares it (``env_id``)."""
+    return {cls.env_id: name for name, cls in SCENARIOS.items()}
+
+
+#: the ids of the shipped scenarios (a scenario defined later: :func:`env_ids`)
+ENV_IDS: dict[str, str] = env_ids()
 
 
 def register_envs() -> None:
-    """Register every aegis id with gymnasium (idempotent)."""
-    for env_id, scenario in ENV_IDS.items():
+    """Register every scenario's id with gymnasium (idempotent; call it again after defining
+    a new scenario class)."""
+    for env_id, scenario in env_ids().items():
         if env_id not in gymnasium.registry:
             gymnasium.register(
                 id=env_id,

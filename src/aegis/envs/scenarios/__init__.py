@@ -4,17 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from aegis.envs.scenarios.base import Scenario
-from aegis.envs.scenarios.car_following import CarFollowing
-from aegis.envs.scenarios.dos1 import DOS1
-from aegis.envs.scenarios.dos2 import DOS2
-from aegis.envs.scenarios.dos3 import DOS3
-from aegis.envs.scenarios.dos4 import DOS4
-from aegis.envs.scenarios.left_turn import LeftTurn
+# each module's class registers itself on import (Scenario.__init_subclass__): a new
+# scenario is a new file, imported here (or by the user's own code before use)
+from aegis.envs.scenarios import car_following, dos1, dos2, dos3, dos4, left_turn  # noqa: F401
+from aegis.envs.scenarios.base import REGISTRY, Scenario
 
-SCENARIOS: dict[str, type[Scenario]] = {
-    cls.name: cls for cls in (CarFollowing, LeftTurn, DOS1, DOS2, DOS3, DOS4)
-}
+#: name → scenario class: the six shipped ones and any defined since (a live view)
+SCENARIOS: dict[str, type[Scenario]] = REGISTRY
 
 
 def scenario_class(name: str) -> type[Scenario]:

@@ -70,6 +70,10 @@ def route_path(net: sumolib.net.Net, edges: list[str], lane: int) -> tuple[Path,
     return Path(np.asarray(pts)), lanes
 
 
+#: every scenario class by name, in definition order: filled by ``Scenario.__init_subclass__``
+REGISTRY: dict[str, type[Scenario]] = {}
+
+
 class Scenario(ABC):
     """Base class of the six driving scenarios.
 
@@ -89,6 +93,26 @@ class Scenario(ABC):
     #: the scenario puts pedestrians on the road (SUMO then also checks collisions inside
     #: junctions, where it sees pedestrians hit on crossings)
     pedestrians: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """A class that names itself (``name = ...``) is a scenario: it registers here, so a
+        new scenario is one file (its class declares its name, gymnasium id, town family and
+        camera rig); a family base without a name (``DOSScenario``) does not."""
+        super().__init_subclass__(**kwargs)
+        if "name" not in cls.__dict__:
+            return
+        missing = [a for a in ("env_id", "family", "rig") if not hasattr(cls, a)]
+        if missing:
+            raise TypeError(f"scenario {cls.name!r} ({cls.__qualname__}) declares no {missing}")
+        old = REGISTRY.get(cls.name)
+        if old is not None and (old.__module__, old.__qualname__) != (
+            cls.__module__,
+            cls.__qualname__,
+        ):
+            raise ValueError(
+                f"scenario name {cls.name!r} is taken by {old.__module__}.{old.__qualname__}"
+            )
+        REGISTRY[cls.name] = cls
 
     def __init__(
         self,
