@@ -19,6 +19,7 @@ from torchrl.modules import (
 )
 from torchrl.objectives.value import GAE
 
+from aegis.attention import HumanAttention
 from aegis.attention.tokens import grid_shape
 from aegis.config import METHODS, training_towns
 from aegis.envs.camera import rig
@@ -26,6 +27,7 @@ from aegis.envs.classes import CLASS_GROUPS
 from aegis.envs.core import STATE_SIZE
 from aegis.envs.scenarios import SCENARIOS, scenario_class
 from aegis.envs.torchrl_env import AegisEnv
+from aegis.envs.transforms import AttentionMapTransform, RandomAttention
 from aegis.losses import AttentionGuidanceLoss, CAMTarget, GuidedPPOLoss, GuidedTD3Loss, TTCLoss
 from aegis.models import (
     AttentionPolicy,
@@ -410,3 +412,24 @@ def make_demo_buffer(cfg: dict[str, Any]) -> FrameStackReplay:
 def set_torch_threads(n: int) -> None:
     if n > 0:
         torch.set_num_threads(n)
+
+
+def make_attention_transform(cfg: dict[str, Any]) -> AttentionMapTransform | None:
+    """The target-map transform of the method (None for Vanilla, BC and CAM: CAM's target
+    is computed in the loss, :class:`~aegis.losses.CAMTarget`)."""
+    method = cfg["method"]
+    grid = tuple(cfg["attention"]["grid"] or machine_grid(cfg))
+    if method == "random":
+        return RandomAttention(grid=grid, seed=cfg["seed"])
+    if method == "aegis":
+        return HumanAttention(grid=grid, frames=cfg["env"]["frames"])
+    return None
+
+
+def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTransform | None:
+    """Append the method's target-map transform (:func:`make_attention_transform`) to
+    ``env``; returns it (None: the method has none)."""
+    t = make_attention_transform(cfg)
+    if t is not None:
+        env.append_transform(t)
+    return t

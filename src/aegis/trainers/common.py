@@ -286,22 +286,36 @@ class CheckpointClock:
 class Loggers:
     """TorchRL loggers (wandb — offline unless the user is logged in — and csv) together.
 
-    ``resumed_at``: the frame count of the checkpoint a run resumes from. The csv rows a
-    killed run wrote after it are dropped first (they are logged again, with the values
-    the resumed run computes: TensorBoard's ``purge_step``), so every step has one row.
-    wandb keeps its history: its rows after the checkpoint are the killed run's.
+    Args:
+        run: the run directory (csv under ``metrics/``, wandb files, ``wandb_id.txt``).
+        backend: ``wandb`` or ``none`` (csv only, if ``csv``).
+        project: the wandb project.
+        mode: ``auto`` ($WANDB_MODE, else online if logged in, else offline), ``online``,
+            ``offline`` or ``disabled``.
+        csv: also write every scalar as csv.
+        record: the resolved config, recorded with the wandb run.
+        resumed_at: the frame count of the checkpoint a run resumes from. The csv rows a
+            killed run wrote after it are dropped first (they are logged again, with the
+            values the resumed run computes: TensorBoard's ``purge_step``), so every step
+            has one row. wandb keeps its history: its rows after the checkpoint are the
+            killed run's.
+        final_again: the run redoes its final phase: its ``eval/`` and ``test/`` rows at
+            the last frame go too.
     """
 
     def __init__(
         self,
-        cfg: dict[str, Any],
         run: Path,
         *,
+        backend: str,
+        project: str,
+        mode: str,
+        csv: bool,
+        record: dict[str, Any],
         resumed_at: int | None = None,
         final_again: bool = False,
     ) -> None:
         self.loggers = []
-        lc = cfg["logger"]
         name = run.name
         scalars = run / "metrics" / "scalars"
         if resumed_at is not None:
@@ -309,10 +323,9 @@ class Loggers:
             if final_again:  # the final evaluation is logged at the last frame: drop its rows
                 for group in FINAL_GROUPS:
                     purge_csv(scalars / group, after=resumed_at - 1)
-        if lc["csv"]:
+        if csv:
             self.loggers.append(CSVLogger(exp_name="metrics", log_dir=str(run)))
-        if lc["backend"] == "wandb":
-            mode = lc["mode"]
+        if backend == "wandb":
             if mode == "auto":
                 mode = os.environ.get("WANDB_MODE") or (
                     "online" if _wandb_logged_in() else "offline"
@@ -327,9 +340,9 @@ class Loggers:
                         exp_name=name,
                         offline=mode == "offline",
                         save_dir=str(run),
-                        project=lc["project"],
+                        project=project,
                         id=wid,
-                        config=cfg,
+                        config=record,
                         resume="allow" if wid else None,
                     )
                     atomic_write_text(wid_file, wl.experiment.id + "\n")

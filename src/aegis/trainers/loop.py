@@ -14,15 +14,12 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from aegis.attention import HumanAttention
-from aegis.build import machine_grid
-from aegis.envs.transforms import AttentionMapTransform, RandomAttention
-from aegis.eval.rollouts import episode_metrics, episode_steps, evaluate_policy
-from aegis.eval.run import report, write
-from aegis.trainers.common import Loggers, RunDirError, WorkerDied
+from aegis.envs.transforms import AttentionMapTransform
+from aegis.eval.rollouts import episode_metrics, episode_steps
+from aegis.trainers.common import RunDirError, WorkerDied
 
 log = logging.getLogger(__name__)
 
@@ -75,17 +72,6 @@ class EpisodeStats:
         return {k: sum(e[k] for e in self.recent) / len(self.recent) for k in keys}
 
 
-def attention_transform(cfg: dict[str, Any]) -> AttentionMapTransform | None:
-    """The target-map transform for the method (None for Vanilla, BC and CAM)."""
-    method = cfg["method"]
-    grid = tuple(cfg["attention"]["grid"] or machine_grid(cfg))
-    if method == "random":
-        return RandomAttention(grid=grid, seed=cfg["seed"])
-    if method == "aegis":
-        return HumanAttention(grid=grid, frames=cfg["env"]["frames"])
-    return None  # Vanilla, BC; CAM's target is computed in the loss (CAMTarget)
-
-
 # what TorchRL raises: the ParallelEnv's step finds the worker gone, or the collector's
 # shutdown after it finds a worker's exit code
 _DEAD_WORKER = re.compile(r"worker (\d+) dead|worker (\d+) \(exit code (-?\d+)\)")
@@ -118,13 +104,6 @@ def shut_down(collector) -> None:
         collector.shutdown()
     except Exception as err:
         log.warning("collector shutdown: %s", err)
-
-
-def add_attention(env: TransformedEnv, cfg: dict[str, Any]) -> AttentionMapTransform | None:
-    t = attention_transform(cfg)
-    if t is not None:
-        env.append_transform(t)
-    return t
 
 
 @contextlib.contextmanager
@@ -183,9 +162,10 @@ def evaluate(
     return res
 
 
-def switch_off_targets(att: AttentionMapTransform | None, loss, cfg: dict[str, Any]) -> None:
-    """Turn the target-map transform off once the guidance window is over."""
-    if att is None or not cfg["attention"]["switch_off"] or not att.enabled:
+def switch_off_targets(att: AttentionMapTransform | None, loss, *, switch_off: bool) -> None:
+    """Turn the target-map transform off once the guidance window is over (``switch_off``:
+    the config's ``attention.switch_off``)."""
+    if att is None or not switch_off or not att.enabled:
         return
     if loss.guidance is None or not loss.guidance.active:
         att.enabled = False
@@ -196,15 +176,24 @@ def switch_off_targets(att: AttentionMapTransform | None, loss, cfg: dict[str, A
 
 
 def final_summary(
-    env, actor, loggers, cfg: dict[str, Any], progress, *, att, bar=None
+    env,
+    actor,
+    loggers,
+    progress,
+    *,
+    episodes: int,
+    att: AttentionMapTransform | None,
+    test: Callable[..., dict] | None,
+    bar=None,
 ) -> dict[str, Any]:
-    """Closing train-town evaluation (logged at the last frame, offered to the kept actor),
-    then ``env`` is closed and — with ``eval.test_town`` — the kept actor drives the unseen
-    test town (:func:`final_test`); returns the run summary. ``progress`` is the trainer's
-    :class:`~aegis.trainers.progress.Progress`; ``bar`` its progress bar."""
+    """Closing train-town evaluation of ``episodes`` episodes (logged at the last frame,
+    offered to the kept actor), then ``env`` is closed and the kept actor drives the unseen
+    test town (``test(actor, best, loggers, frames=...)``; None = no test town); returns the
+    run summary. ``progress`` is the trainer's :class:`~aegis.trainers.progress.Progress`;
+    ``bar`` its progress bar."""
     p = progress
     with phase(bar, "final evaluation") as tick:
-        r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att, tick=tick)
+        r = evaluate(env, actor, episodes, episode_steps(env), att, tick=tick)
     loggers.log({f"eval/{k}": v for k, v in r.items()}, step=p.frames)
     p.best.offer(actor, r["success"], p.frames)
     env.close()  # one simulation per process: the test town needs its own
@@ -217,24 +206,10 @@ def final_summary(
         "train": p.stats.summary(),
         "attention_seconds": getattr(att, "seconds", 0.0),
     }
-    if cfg["eval"]["test_town"]:
+    if test is not None:
         with phase(bar, "test town"):
-            out["test"] = final_test(cfg, actor, p.best, loggers, frames=p.frames)
+            out["test"] = test(actor, p.best, loggers, frames=p.frames)
     return out
-
-
-def final_again(env, actor, cfg: dict[str, Any], progress, *, att) -> dict[str, Any]:
-    """:func:`final_summary` of a run resumed with nothing left to collect (killed in or
-    after its final evaluation, or resumed with a budget it has already done): the final
-    phase's earlier csv rows are dropped and it runs again."""
-    log.info("resume: %d frames done; running the final evaluation again", progress.frames)
-    loggers = Loggers(cfg, progress.best.path.parent, resumed_at=progress.frames, final_again=True)
-    try:
-        return final_summary(env, actor, loggers, cfg, progress, att=att)
-    finally:
-        loggers.close()
-        if not env.is_closed:
-            env.close()
 
 
 class BestActor:
@@ -283,24 +258,6 @@ class BestActor:
         except (KeyError, RuntimeError) as err:
             raise RunDirError(f"{str(self.path)!r} does not fit this actor: {err}") from err
         return True
-
-
-def final_test(cfg: dict[str, Any], actor, best: BestActor, loggers, *, frames: int) -> dict:
-    """The kept actor (:class:`BestActor`) in the unseen test town (:func:`aegis.eval.
-    evaluate_policy`: a DOS scenario's 20 evaluation cases, else ``eval.test_episodes``
-    seeded episodes), logged as ``test/`` and written to ``eval/test.json`` / ``.md`` in the
-    run directory; returns the mean metrics with the frame count and train-town success it
-    was kept at. Opens (and closes) its own env: call it after the training env is closed
-    (libsumo is one simulation per process)."""
-    best.restore(actor)
-    res = evaluate_policy(cfg, actor, town="test", episodes=cfg["eval"]["test_episodes"])
-    kept = {"kept_at_frames": best.frames, "kept_train_success": best.success}
-    run = best.path.parent
-    write(
-        report(cfg, res, run=run, town="test", fixed_action=None, kept=kept), run / "eval" / "test"
-    )
-    loggers.log({f"test/{k}": v for k, v in res["mean"].items()}, step=frames)
-    return {**res["mean"], **kept}
 
 
 def action_metrics(batch: TensorDictBase) -> dict[str, float]:

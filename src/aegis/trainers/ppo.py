@@ -18,9 +18,9 @@ from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
-from tqdm import tqdm
 
 from aegis.build import (
+    add_attention,
     make_collect_env,
     make_demo_buffer,
     make_env,
@@ -28,33 +28,13 @@ from aegis.build import (
     make_ppo_loss,
     make_ppo_modules,
     make_ppo_warmup,
-    set_torch_threads,
 )
 from aegis.models.policy import PPOPolicyHead
-from aegis.trainers.common import (
-    Loggers,
-    make_run_dir,
-    restored,
-    resume_checkpoint,
-    run_main,
-    save_checkpoint,
-    seed_everything,
-    trainable,
-)
-from aegis.trainers.loop import (
-    action_metrics,
-    add_attention,
-    batch_metrics,
-    final_again,
-    final_summary,
-    phase,
-    show_progress,
-    shut_down,
-    switch_off_targets,
-    value_metrics,
-    watch_workers,
-)
+from aegis.trainers import skeleton
+from aegis.trainers.common import restored, run_main, trainable
+from aegis.trainers.loop import phase, shut_down, value_metrics
 from aegis.trainers.progress import Progress
+from aegis.trainers.skeleton import Algorithm, Save
 
 log = logging.getLogger(__name__)
 
@@ -135,141 +115,133 @@ def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: in
     return float(mse.detach())
 
 
-def apply_scale_schedule(head: PPOPolicyHead, cfg: dict[str, Any], frames: int) -> None:
-    """Set the policy's fixed std for a batch collected after ``frames`` frames
-    (``network.scale_schedule``, linear from start to end over ``total_frames``); nothing
-    when the std is learned."""
-    sched = cfg["network"]["scale_schedule"]
-    if sched is not None:
-        start, end = sched
-        head.set_scale(start + (end - start) * min(1.0, frames / cfg["total_frames"]))
+class PPO(Algorithm):
+    """PPO (clipped, GAE; a shared policy / value trunk) in the training skeleton: a batch of
+    ``frames_per_batch`` decisions, then ``epochs`` passes of minibatches; a scripted
+    warm-up batch (imitation recipe) is cloned instead. Checkpointed after every batch."""
+
+    checkpoint_every_batch = True
+
+    def __init__(self, cfg: dict[str, Any]) -> None:
+        # env, shared-trunk actor / value, loss, GAE, Adam: in this order
+        self.cfg = cfg  # for the collecting env and the warm-up, built at start()
+        self.workers = cfg["collector"]["workers"]
+        # the in-process env: evaluation, and collection too with one worker
+        self.env = make_env(cfg, attention=None if self.workers == 1 else False)
+        self.env.set_seed(cfg["seed"])
+        self.actor, critic = make_ppo_modules(cfg, self.env.action_spec)
+        self.loss = make_ppo_loss(cfg, self.actor, critic)
+        self.gae = make_gae(cfg, critic)
+        o = cfg["optim"]
+        self.opt = torch.optim.Adam(self.loss.parameters(), lr=o["lr"])
+        self.epochs, self.minibatch = o["epochs"], o["minibatch"]
+        self.max_grad_norm, self.target_kl = o["max_grad_norm"], o["target_kl"]
+        self.bc = dict(cfg["bc"])
+        self.frames_per_batch = cfg["collector"]["frames_per_batch"]
+        self.total_frames = cfg["total_frames"]
+        self.scale_schedule = cfg["network"]["scale_schedule"]
+        self.demo_replay = cfg["loss"]["demo_replay"]
+        self.head = next(m for m in self.actor.modules() if isinstance(m, PPOPolicyHead))
+        self.warm = self.cenv = None
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"loss": self.loss.state_dict(), "opt": self.opt.state_dict()}
+
+    def restore(self, ck: dict[str, Any], run) -> None:
+        restored("the loss", self.loss.load_state_dict, ck["loss"])
+        restored("the optimiser", self.opt.load_state_dict, ck["opt"])
+
+    def start(self, frames: int, ck, run) -> None:
+        self.warm = make_ppo_warmup(self.cfg)  # the scripted driver drives the first batches
+        if self.warm is not None:
+            self.warm.step(frames)
+        self.apply_scale_schedule(frames)
+        if self.demo_replay > 0:
+            self.replay = make_demo_buffer(self.cfg)
+            if ck is not None and "replay_dir" in ck:
+                where = f"the demonstrations {ck['replay_dir']!r}"
+                restored(where, self.replay.loads, run / ck["replay_dir"])
+
+    def apply_scale_schedule(self, frames: int) -> None:
+        """Set the policy's fixed std for a batch collected after ``frames`` frames
+        (``network.scale_schedule``, linear from start to end over ``total_frames``);
+        nothing when the std is learned."""
+        if self.scale_schedule is not None:
+            start, end = self.scale_schedule
+            self.head.set_scale(start + (end - start) * min(1.0, frames / self.total_frames))
+
+    def make_collector(self, remaining: int, frames: int) -> Collector:
+        # worker processes are seeded from the seed and the frame they start at (their
+        # scenario generators live in them, so a resume reseeds instead of restoring them)
+        self.cenv = make_collect_env(self.cfg, self.env, seed=self.cfg["seed"] + 1 + frames)
+        self.att = add_attention(self.cenv, self.cfg)
+        return Collector(
+            self.cenv,
+            self.actor if self.warm is None else TensorDictSequential(self.actor, self.warm),
+            frames_per_batch=self.frames_per_batch,
+            total_frames=remaining,
+            auto_register_policy_transforms=True,
+        )
+
+    def learn(self, batch, p: Progress, *, bar, save: Save) -> dict[str, float]:
+        p.stats.update(batch)
+        # advantages, then epochs of minibatches (a warm-up batch, driven by the scripted
+        # driver: cloning instead, on the aggregated demonstrations)
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            self.gae(batch)
+        demos, loss = self.replay, self.loss
+        if demos is not None:
+            demos.extend(batch.reshape(-1))
+        if self.warm is not None and self.warm.active:
+            metrics = {"losses/bc_mse": clone_demonstrations(loss, demos, **self.bc)}
+            metrics["train/expert_driven"] = 1.0
+            self.warm.step(batch.numel())
+        else:
+            with phase(bar, "update") as tick:
+                k, out, means = ppo_epochs(
+                    loss,
+                    self.opt,
+                    batch,
+                    epochs=self.epochs,
+                    minibatch=self.minibatch,
+                    max_grad_norm=self.max_grad_norm,
+                    demos=demos if loss.demo_bc > 0 else None,
+                    target_kl=self.target_kl,
+                    tick=tick,
+                )
+            p.updates += k
+            metrics = {f"losses/{t}": float(out[t].detach()) for t in _TERMS}
+            metrics["losses/demo_mse"] = float(out["demo_mse"])
+            metrics["losses/demo_weight"] = loss.demo_weight
+            # how far the last minibatch moved the policy from the collecting one, and the
+            # batch's updates (fewer than epochs × minibatches: target_kl stopped)
+            metrics["losses/kl_approx"] = float(out["kl_approx"])
+            # … and over the whole batch: with a large demonstration term the policy moves
+            # past the clip within the batch, and PPO's objective stops contributing
+            metrics.update({f"losses/{k}_batch_mean": v for k, v in means.items()})
+            metrics["train/updates_per_batch"] = k
+            metrics["train/expert_driven"] = 0.0
+        p.timers["update"] += time.perf_counter() - t0
+        # the policy's spread (pre-tanh std): wide, the sampled driver that collects and the
+        # deterministic one that is evaluated are different drivers
+        metrics["train/policy_scale"] = float(batch["scale"].mean())
+        return metrics
+
+    def batch_metrics(self, batch) -> dict[str, float]:
+        return value_metrics(batch)
+
+    def after_batch(self, frames: int) -> None:
+        self.apply_scale_schedule(frames)  # the next batch's std
+
+    def before_final(self, collector) -> None:
+        if self.cenv is not self.env:
+            shut_down(collector)  # the worker processes go before the test town's env comes
 
 
 def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
     """Run (or continue) one PPO run; returns a summary of the final evaluation."""
-    # --- setup: env (+ human attention), shared-trunk actor / value, loss, GAE, Adam
-    set_torch_threads(cfg["threads"])
-    seed_everything(cfg["seed"])
-    run = make_run_dir(cfg, resume=resume)
-    workers = cfg["collector"]["workers"]
-    # the in-process env: evaluation, and collection too with one worker
-    env = make_env(cfg, attention=None if workers == 1 else False)
-    env.set_seed(cfg["seed"])
-    actor, critic = make_ppo_modules(cfg, env.action_spec)
-    loss = make_ppo_loss(cfg, actor, critic)
-    gae = make_gae(cfg, critic)
-    o = cfg["optim"]
-    opt = torch.optim.Adam(loss.parameters(), lr=o["lr"])
-    p = Progress(run, env, eval_every=cfg["eval"]["every_frames"])
-    ck = resume_checkpoint(run, resume)
-    if ck is not None:
-        restored("the loss", loss.load_state_dict, ck["loss"])
-        restored("the optimiser", opt.load_state_dict, ck["opt"])
-        restored("the run's progress", p.load_state_dict, ck)
-    warm = make_ppo_warmup(cfg)  # the scripted driver drives the first batches
-    if warm is not None:
-        warm.step(p.frames)
-    head = next(m for m in actor.modules() if isinstance(m, PPOPolicyHead))
-    apply_scale_schedule(head, cfg, p.frames)
-    demos = None
-    if cfg["loss"]["demo_replay"] > 0:
-        demos = make_demo_buffer(cfg)
-        if ck is not None and "replay_dir" in ck:
-            where = f"the demonstrations {ck['replay_dir']!r}"
-            restored(where, demos.loads, run / ck["replay_dir"])
-    fpb = cfg["collector"]["frames_per_batch"]
-    remaining = p.remaining(cfg["total_frames"], fpb)
-    if remaining == 0:  # killed in (or after) the final evaluation: redo it
-        return {"run_dir": str(run), **final_again(env, actor, cfg, p, att=None)}
-    # worker processes are seeded from the seed and the frame they start at (their scenario
-    # generators live in them, so a resume reseeds instead of restoring them)
-    cenv = make_collect_env(cfg, env, seed=cfg["seed"] + 1 + p.frames)
-    att = add_attention(cenv, cfg)
-    collector = Collector(
-        cenv,
-        actor if warm is None else TensorDictSequential(actor, warm),
-        frames_per_batch=fpb,
-        total_frames=remaining,
-        auto_register_policy_transforms=True,
-    )
-    # a resume without a checkpoint starts at frame 0: the killed run's rows all go
-    loggers = Loggers(cfg, run, resumed_at=None if not resume else -1 if ck is None else p.frames)
-    bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
-    try:
-        for batch in watch_workers(collector, run=run, progress=p):
-            # --- collect
-            n = batch.numel()
-            p.collected(n)
-            p.stats.update(batch)
-            # --- update: advantages, then epochs of minibatches (a warm-up batch, driven by
-            # the scripted driver: cloning instead, on the aggregated demonstrations)
-            t0 = time.perf_counter()
-            with torch.no_grad():
-                gae(batch)
-            if demos is not None:
-                demos.extend(batch.reshape(-1))
-            if warm is not None and warm.active:
-                metrics = {"losses/bc_mse": clone_demonstrations(loss, demos, **cfg["bc"])}
-                metrics["train/expert_driven"] = 1.0
-                warm.step(n)
-            else:
-                with phase(bar, "update") as tick:
-                    k, out, means = ppo_epochs(
-                        loss,
-                        opt,
-                        batch,
-                        epochs=o["epochs"],
-                        minibatch=o["minibatch"],
-                        max_grad_norm=o["max_grad_norm"],
-                        demos=demos if loss.demo_bc > 0 else None,
-                        target_kl=o["target_kl"],
-                        tick=tick,
-                    )
-                p.updates += k
-                metrics = {f"losses/{t}": float(out[t].detach()) for t in _TERMS}
-                metrics["losses/demo_mse"] = float(out["demo_mse"])
-                metrics["losses/demo_weight"] = loss.demo_weight
-                # how far the last minibatch moved the policy from the collecting one, and
-                # the batch's updates (fewer than epochs × minibatches: target_kl stopped)
-                metrics["losses/kl_approx"] = float(out["kl_approx"])
-                # … and over the whole batch: with a large demonstration term the policy moves
-                # past the clip within the batch, and PPO's objective stops contributing
-                metrics.update({f"losses/{k}_batch_mean": v for k, v in means.items()})
-                metrics["train/updates_per_batch"] = k
-                metrics["train/expert_driven"] = 0.0
-            p.timers["update"] += time.perf_counter() - t0
-            # the policy's spread (pre-tanh std): wide, the sampled driver that collects and
-            # the deterministic one that is evaluated are different drivers
-            metrics["train/policy_scale"] = float(batch["scale"].mean())
-            switch_off_targets(att, loss, cfg)
-            metrics.update(batch_metrics(p.stats, updates=p.updates, timers=p.timers, att=att))
-            metrics.update(action_metrics(batch))
-            metrics.update(value_metrics(batch))
-            # --- evaluate (train town, own episodes; the last batch's is the final one) and
-            # checkpoint (every batch: minutes)
-            if p.eval_due() and p.frames < cfg["total_frames"]:
-                metrics.update(p.evaluate(env, actor, cfg, att, collector, bar=bar))
-            loggers.log(metrics, step=p.frames)
-            with phase(bar, "checkpoint"):
-                if save_checkpoint(
-                    run,
-                    {"loss": loss.state_dict(), "opt": opt.state_dict(), **p.state_dict()},
-                    replay=demos,
-                ):
-                    p.saved_at = p.frames
-            show_progress(bar, n, p.stats, p.updates)
-            p.batch_done()
-            apply_scale_schedule(head, cfg, p.frames)  # the next batch's std
-        if cenv is not env:
-            shut_down(collector)  # the worker processes go before the test town's env comes
-        summary = final_summary(env, actor, loggers, cfg, p, att=att, bar=bar)
-    finally:
-        bar.close()
-        shut_down(collector)
-        loggers.close()
-        if not env.is_closed:
-            env.close()
-    return {"run_dir": str(run), **summary}
+    return skeleton.train(cfg, PPO, resume=resume)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,13 +25,17 @@ class Progress:
         run: the run directory (``best_actor.pt`` lives there).
         env: the training env; its scenario random generator is checkpointed too.
         eval_every: frames between periodic train-town evaluations.
+        episodes: episodes per evaluation.
     """
 
-    def __init__(self, run: Path, env, *, eval_every: int) -> None:
+    def __init__(self, run: Path, env, *, eval_every: int, episodes: int) -> None:
         if eval_every <= 0:
             raise ValueError(f"eval_every must be > 0 frames, got {eval_every!r}")
+        if episodes <= 0:
+            raise ValueError(f"an evaluation needs episodes > 0, got {episodes!r}")
         self.env = env
         self.eval_every = int(eval_every)
+        self.episodes = int(episodes)
         self.frames = 0
         self.updates = 0
         self.stats = EpisodeStats()
@@ -58,15 +62,13 @@ class Progress:
     def eval_due(self) -> bool:
         return self.frames >= self.next_eval
 
-    def evaluate(
-        self, env, actor, cfg: dict[str, Any], att, collector, *, bar=None
-    ) -> dict[str, float]:
+    def evaluate(self, env, actor, att, collector, *, bar=None) -> dict[str, float]:
         """A periodic train-town evaluation (its own episodes: the collector is reset after
         it and the cut training episode forgotten); the actor is offered to ``best``.
         ``bar``: the progress bar that shows it."""
         t0 = time.perf_counter()
         with phase(bar, "evaluation") as tick:
-            r = evaluate(env, actor, cfg["eval"]["episodes"], episode_steps(env), att, tick=tick)
+            r = evaluate(env, actor, self.episodes, episode_steps(env), att, tick=tick)
         self.timers["eval"] += time.perf_counter() - t0
         self.best.offer(actor, r["success"], self.frames)
         collector.reset()

@@ -17,41 +17,23 @@ from typing import Any
 import torch
 from torchrl.collectors import Collector
 from torchrl.objectives import SoftUpdate
-from tqdm import tqdm
 
 from aegis.build import (
+    add_attention,
     expert_warmup,
     make_env,
     make_replay,
     make_td3_loss,
     make_td3_modules,
     module_warmup,
-    set_torch_threads,
 )
-from aegis.trainers.common import (
-    CheckpointClock,
-    Loggers,
-    make_run_dir,
-    restored,
-    resume_checkpoint,
-    run_main,
-    save_checkpoint,
-    seed_everything,
-    trainable,
-)
-from aegis.trainers.loop import (
-    action_metrics,
-    add_attention,
-    batch_metrics,
-    final_again,
-    final_summary,
-    phase,
-    show_progress,
-    switch_off_targets,
-)
+from aegis.trainers import skeleton
+from aegis.trainers.common import restored, run_main, trainable
+from aegis.trainers.loop import phase
 from aegis.trainers.multistep import MultiStepReturns
 from aegis.trainers.progress import Progress
 from aegis.trainers.shaping import shape_progress
+from aegis.trainers.skeleton import Algorithm, Save
 
 log = logging.getLogger(__name__)
 
@@ -191,148 +173,126 @@ def bc_pretrain(
     return float(mse.detach())
 
 
-def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
-    """Run (or continue) one TD3 training run; returns a summary of the final evaluation."""
-    pretrain = cfg["method"] == "bc" or cfg["bc"]["pretrain"]
-    if pretrain and not expert_warmup(cfg):
-        raise ValueError(
-            "behaviour cloning (--method bc, bc.pretrain) learns from the scripted driver's "
-            "warm-up frames: it needs "
-            f"collector.warmup=expert and init_random_frames > 0, got {cfg['collector']!r}"
+class TD3(Algorithm):
+    """TD3 (+ the bc baseline's clone) in the training skeleton: frame-stack replay, n-step
+    targets, an update every ``1 / utd_ratio`` decisions after the warm-up."""
+
+    def __init__(self, cfg: dict[str, Any]) -> None:
+        pretrain = cfg["method"] == "bc" or cfg["bc"]["pretrain"]
+        if pretrain and not expert_warmup(cfg):
+            raise ValueError(
+                "behaviour cloning (--method bc, bc.pretrain) learns from the scripted driver's "
+                "warm-up frames: it needs "
+                f"collector.warmup=expert and init_random_frames > 0, got {cfg['collector']!r}"
+            )
+        # env (+ attention targets), networks, loss, optimisers, replay: in this order
+        self.env = make_env(cfg)
+        self.env.set_seed(cfg["seed"])
+        self.att = add_attention(self.env, cfg)
+        self.actor, critic, self.explore = make_td3_modules(cfg, self.env.action_spec)
+        self.loss = make_td3_loss(cfg, self.actor, critic, self.env.action_spec)
+        o, lc, col = cfg["optim"], cfg["loss"], cfg["collector"]
+        self.learner = TD3Learner(
+            self.loss,
+            lr_actor=o["lr_actor"],
+            lr_critic=o["lr_critic"],
+            lr_decay=o["lr_decay"],
+            tau=o["tau"],
+            policy_delay=lc["policy_delay"],
         )
-    # --- setup: env (+ human attention), networks, loss, optimisers, replay
-    set_torch_threads(cfg["threads"])
-    seed_everything(cfg["seed"])
-    run = make_run_dir(cfg, resume=resume)
-    env = make_env(cfg)
-    env.set_seed(cfg["seed"])
-    att = add_attention(env, cfg)
-    actor, critic, explore = make_td3_modules(cfg, env.action_spec)
-    loss = make_td3_loss(cfg, actor, critic, env.action_spec)
-    o, lc, col = cfg["optim"], cfg["loss"], cfg["collector"]
-    learner = TD3Learner(
-        loss,
-        lr_actor=o["lr_actor"],
-        lr_critic=o["lr_critic"],
-        lr_decay=o["lr_decay"],
-        tau=o["tau"],
-        policy_delay=lc["policy_delay"],
-    )
-    rb = make_replay(cfg)
-    nstep = (
-        MultiStepReturns(gamma=lc["gamma"], n_steps=lc["n_steps"]) if lc["n_steps"] > 1 else None
-    )
-    p = Progress(run, env, eval_every=cfg["eval"]["every_frames"])
-    bc_done = not pretrain
-    ck = resume_checkpoint(run, resume)
-    if ck is not None:
-        restore(ck, run, learner=learner, explore=explore, rb=rb, progress=p)
-        bc_done = ck.get("bc_done", bc_done)
-    remaining = p.remaining(cfg["total_frames"], col["frames_per_batch"])
-    if remaining == 0:  # killed in (or after) the final evaluation: redo it
-        return {"run_dir": str(run), **final_again(env, actor, cfg, p, att=att)}
-    collector = Collector(
-        env,
-        explore,
-        frames_per_batch=col["frames_per_batch"],
-        total_frames=remaining,
+        self.rb = make_replay(cfg)
+        self.replay = self.rb if cfg["checkpoint"]["replay"] else None
+        self.nstep = (
+            MultiStepReturns(gamma=lc["gamma"], n_steps=lc["n_steps"])
+            if lc["n_steps"] > 1
+            else None
+        )
+        self.bc_done = not pretrain
+        self.bc = dict(cfg["bc"])
+        self.gamma, self.shaping = lc["gamma"], lc["progress_shaping"]
+        self.utd_ratio = o["utd_ratio"]
+        self.frames_per_batch = col["frames_per_batch"]
+        self.init_random, self.warmup = col["init_random_frames"], col["warmup"]
         # a scripted or constant warm-up is a policy module (ExpertWarmup, ConstantWarmup),
         # not random steps
-        init_random_frames=0
-        if module_warmup(cfg)
-        else max(col["init_random_frames"] - p.frames, 0),
-        auto_register_policy_transforms=True,
-    )
-    # a checkpoint that owes its batch's updates was written before that batch was logged
-    owed = 0 if ck is None else int(ck.get("owed_updates", 0))
-    # (a resume without a checkpoint starts at frame 0: the killed run's rows all go)
-    loggers = Loggers(
-        cfg, run, resumed_at=None if not resume else -1 if ck is None else p.frames - bool(owed)
-    )
-    ckc = cfg["checkpoint"]
-    clock = CheckpointClock(
-        every_frames=ckc["every_frames"], every_minutes=ckc["every_minutes"], frames=p.frames
-    )
+        self.module_warmup = module_warmup(cfg)
 
-    def checkpoint(owed: int = 0) -> None:
-        """``owed``: updates of the batch just collected still to do (a checkpoint between
-        collecting a batch and learning from it); a resumed run does them first."""
-        state = {**learner.state_dict(), **p.state_dict()}
-        state.update(explore=explore.state_dict(), bc_done=bc_done, owed_updates=owed)
-        with phase(bar, "checkpoint"):
-            save_checkpoint(run, state, rb if ckc["replay"] else None)
-        clock.saved(p.frames)
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            **self.learner.state_dict(),
+            "explore": self.explore.state_dict(),
+            "bc_done": self.bc_done,
+        }
 
-    def learn_from_replay(n_up: int) -> dict[str, float]:
+    def restore(self, ck: dict[str, Any], run) -> None:
+        restored("the learner", self.learner.load_state_dict, ck)
+        restored("the exploration state", self.explore.load_state_dict, ck["explore"])
+        if "replay_dir" in ck:
+            restored(
+                f"the replay buffer {ck['replay_dir']!r}", self.rb.loads, run / ck["replay_dir"]
+            )
+        self.bc_done = bool(ck["bc_done"]) if "bc_done" in ck else self.bc_done
+
+    def start(self, frames: int, ck, run) -> None:
+        if frames < self.init_random:
+            log.info("warm-up: %d frames (%s)", self.init_random, self.warmup)
+
+    def make_collector(self, remaining: int, frames: int) -> Collector:
+        return Collector(
+            self.env,
+            self.explore,
+            frames_per_batch=self.frames_per_batch,
+            total_frames=remaining,
+            init_random_frames=0 if self.module_warmup else max(self.init_random - frames, 0),
+            auto_register_policy_transforms=True,
+        )
+
+    def learn_owed(self, owed: int, p: Progress, *, bar, save: Save) -> dict[str, float]:
+        return self._updates(owed, p, bar=bar, save=save)
+
+    def _updates(self, n_up: int, p: Progress, *, bar, save: Save) -> dict[str, float]:
         """``n_up`` updates (the clone first, once, for the bc baseline); their metrics."""
-        nonlocal bc_done
         metrics: dict[str, float] = {}
         t0 = time.perf_counter()
-        if not bc_done:
+        if not self.bc_done:
             with phase(bar, "behaviour cloning") as tick:
-                p.updates, m = clone_then_fit_critic(learner, rb, cfg["bc"], p.updates, tick=tick)
+                p.updates, m = clone_then_fit_critic(
+                    self.learner, self.rb, self.bc, p.updates, tick=tick
+                )
             metrics.update(m)
-            bc_done = True
-            checkpoint(owed=n_up)  # the clone is minutes of work
-        p.updates, m = learner.update(rb, n_up, updates=p.updates)
+            self.bc_done = True
+            save(n_up)  # the clone is minutes of work
+        p.updates, m = self.learner.update(self.rb, n_up, updates=p.updates)
         metrics.update(m)
         p.timers["update"] += time.perf_counter() - t0
         return metrics
 
-    bar = tqdm(total=cfg["total_frames"], initial=p.frames, unit="frame", dynamic_ncols=True)
-    if p.frames < col["init_random_frames"]:
-        log.info("warm-up: %d frames (%s)", col["init_random_frames"], col["warmup"])
-    try:
-        if owed:  # killed between collecting a batch and learning from it
-            loggers.log(learn_from_replay(owed), step=p.frames)
-        for batch in collector:
-            # --- collect: store the batch (n-step returns: "next" becomes the observation
-            # n decisions ahead, the reward their discounted sum)
-            n = batch.numel()
-            p.collected(n)
-            learn = shape_progress(batch.clone(), gamma=lc["gamma"], weight=lc["progress_shaping"])
-            rb.extend((nstep(learn) if nstep is not None else learn).reshape(-1))
-            for m in explore.module[1:]:
-                m.step(n)
-            learner.episodes_ended(p.stats.update(batch))
-            # --- update (behaviour cloning first, once, for the bc baseline)
-            ready = p.frames >= col["init_random_frames"] and len(rb) >= rb.batch_size
-            n_up = max(1, int(n * o["utd_ratio"])) if ready else 0
-            if p.frames >= col["init_random_frames"] > p.frames - n:
-                checkpoint(owed=n_up)  # the warm-up's frames are safe before the first update
-            metrics = learn_from_replay(n_up) if n_up else {}
-            switch_off_targets(att, loss, cfg)
-            metrics.update(batch_metrics(p.stats, updates=p.updates, timers=p.timers, att=att))
-            metrics.update(action_metrics(batch))
-            metrics["train/sigma"] = float(explore[1].sigma)
-            metrics["train/lr_actor"] = learner.sch_a.get_last_lr()[0]
-            # --- evaluate (train town, own episodes; the last batch's is the final one)
-            # and checkpoint (a frame and a wall-clock cadence)
-            if p.eval_due() and p.frames < cfg["total_frames"]:
-                metrics.update(p.evaluate(env, actor, cfg, att, collector, bar=bar))
-            loggers.log(metrics, step=p.frames)
-            if clock.due(p.frames):
-                checkpoint()
-            show_progress(bar, n, p.stats, p.updates)
-            p.batch_done()
-        checkpoint()
-        summary = final_summary(env, actor, loggers, cfg, p, att=att, bar=bar)
-    finally:
-        bar.close()
-        collector.shutdown()
-        loggers.close()
-        if not env.is_closed:
-            env.close()
-    return {"run_dir": str(run), **summary}
+    def learn(self, batch, p: Progress, *, bar, save: Save) -> dict[str, float]:
+        # store the batch (n-step returns: "next" becomes the observation n decisions ahead,
+        # the reward their discounted sum)
+        n = batch.numel()
+        learn = shape_progress(batch.clone(), gamma=self.gamma, weight=self.shaping)
+        self.rb.extend((self.nstep(learn) if self.nstep is not None else learn).reshape(-1))
+        for m in self.explore.module[1:]:
+            m.step(n)
+        self.learner.episodes_ended(p.stats.update(batch))
+        # update (behaviour cloning first, once, for the bc baseline)
+        ready = p.frames >= self.init_random and len(self.rb) >= self.rb.batch_size
+        n_up = max(1, int(n * self.utd_ratio)) if ready else 0
+        if p.frames >= self.init_random > p.frames - n:
+            save(n_up)  # the warm-up's frames are safe before the first update
+        return self._updates(n_up, p, bar=bar, save=save) if n_up else {}
+
+    def batch_metrics(self, batch) -> dict[str, float]:
+        return {
+            "train/sigma": float(self.explore[1].sigma),
+            "train/lr_actor": self.learner.sch_a.get_last_lr()[0],
+        }
 
 
-def restore(ck: dict[str, Any], run, *, learner, explore, rb, progress) -> None:
-    """A TD3 run's state from its checkpoint ``ck`` (each part named if it fails)."""
-    restored("the learner", learner.load_state_dict, ck)
-    restored("the exploration state", explore.load_state_dict, ck["explore"])
-    if "replay_dir" in ck:
-        restored(f"the replay buffer {ck['replay_dir']!r}", rb.loads, run / ck["replay_dir"])
-    restored("the run's progress", progress.load_state_dict, ck)
+def train(cfg: dict[str, Any], *, resume: bool = False) -> dict[str, Any]:
+    """Run (or continue) one TD3 training run; returns a summary of the final evaluation."""
+    return skeleton.train(cfg, TD3, resume=resume)
 
 
 def clone_then_fit_critic(
