@@ -70,54 +70,78 @@ def car_following_town(variant: str) -> TownSpec:
     )
 
 
-def left_turn_town(variant: str) -> TownSpec:
-    """Unprotected left-turn junction: small orthogonal town (train) or a skewed cross
-    junction with two lanes, a bridge over water and vegetation (test)."""
-    if variant == "train":
-        lanes, width, sw = 1, 3.2, 2.0
-        arms = {"S": (-90.0, 90.0), "N": (90.0, 110.0), "W": (180.0, 90.0), "E": (0.0, 90.0)}
-        roadside = {
-            "*": [
-                row("building", lanes * width + sw, (2, 4), (14, 20), start=12),
-                row("pole", lanes * width + sw, (-0.4, -0.3), (20, 30), start=10),
-            ]
-        }
-        return junction_spec(
-            name="left_turn-train",
-            family="left_turn",
-            variant=variant,
-            arms=arms,
-            lanes=lanes,
-            width=width,
-            sidewalk=sw,
-            speed=11.0,
-            tl=False,
-            mid=None,
-            roadside=roadside,
-            background="ground",
-            seed=21,
-        )
-    lanes, width, sw = 2, 3.6, 3.0
-    arms = {"S": (-90.0, 90.0), "N": (78.0, 110.0), "W": (165.0, 120.0), "E": (-10.0, 90.0)}
+def _named_junction(
+    family: str,
+    variant: str,
+    *,
+    lanes: int,
+    width: float,
+    sidewalk: float,
+    arms: dict[str, tuple[float, float]],
+    rows: dict[str, list[tuple]],
+    speed: float,
+    background: str,
+    seed: int,
+    bridge_arm: str | None = None,
+) -> TownSpec:
+    """A named junction town: ``rows`` maps an arm (``"*"``: every arm) to its roadside
+    rows ``(kind, offset, spacing, start[, stop])`` from the road's edge; DOS towns are
+    signalised, with the mid-block crossing 30 m before the junction."""
+    edge = lanes * width + sidewalk
     roadside = {
-        "*": [
-            row("tree", lanes * width + sw, (3, 10), (8, 14), start=15),
-            row("fence", lanes * width + sw, (0.8, 0.9), (0, 0), start=14, stop=45),
-        ],
-        "W": [row("building", lanes * width + sw, (2, 5), (14, 22), start=100)],
+        arm: [
+            row(kind, edge, off, sp, start=start, stop=stop[0] if stop else None)
+            for kind, off, sp, start, *stop in items
+        ]
+        for arm, items in rows.items()
     }
+    dos = family == "dos"
     return junction_spec(
-        name="left_turn-test",
-        family="left_turn",
+        name=f"{family}-{variant}",
+        family=family,
         variant=variant,
         arms=arms,
         lanes=lanes,
         width=width,
-        sidewalk=sw,
-        speed=11.0,
-        tl=False,
-        mid=None,
+        sidewalk=sidewalk,
+        speed=speed,
+        tl=dos,
+        mid=("S", 30.0) if dos else None,
         roadside=roadside,
+        background=background,
+        seed=seed,
+        bridge_arm=bridge_arm,
+    )
+
+
+def left_turn_town(variant: str) -> TownSpec:
+    """Unprotected left-turn junction: small orthogonal town (train) or a skewed cross
+    junction with two lanes, a bridge over water and vegetation (test)."""
+    if variant == "train":
+        return _named_junction(
+            "left_turn",
+            variant,
+            lanes=1,
+            width=3.2,
+            sidewalk=2.0,
+            arms={"S": (-90.0, 90.0), "N": (90.0, 110.0), "W": (180.0, 90.0), "E": (0.0, 90.0)},
+            rows={"*": [("building", (2, 4), (14, 20), 12), ("pole", (-0.4, -0.3), (20, 30), 10)]},
+            speed=11.0,
+            background="ground",
+            seed=21,
+        )
+    return _named_junction(
+        "left_turn",
+        variant,
+        lanes=2,
+        width=3.6,
+        sidewalk=3.0,
+        arms={"S": (-90.0, 90.0), "N": (78.0, 110.0), "W": (165.0, 120.0), "E": (-10.0, 90.0)},
+        rows={
+            "*": [("tree", (3, 10), (8, 14), 15), ("fence", (0.8, 0.9), (0, 0), 14, 45)],
+            "W": [("building", (2, 5), (14, 22), 100)],
+        },
+        speed=11.0,
         background="terrain",
         seed=22,
         bridge_arm="W",
@@ -129,50 +153,33 @@ def dos_town(variant: str) -> TownSpec:
     30 m before a signalised junction ``C`` (train: orthogonal, buildings; test: skewed,
     wider lanes, vegetation and fences)."""
     if variant == "train":
-        lanes, width, sw = 2, 3.2, 2.5
-        arms = {"S": (-90.0, 160.0), "N": (90.0, 90.0), "W": (180.0, 80.0), "E": (0.0, 80.0)}
-        roadside = {
-            "*": [
-                row("building", lanes * width + sw, (1.5, 3), (13, 18), start=12),
-                row("pole", lanes * width + sw, (-0.4, -0.3), (18, 25), start=8),
-            ]
-        }
-        return junction_spec(
-            name="dos-train",
-            family="dos",
-            variant=variant,
-            arms=arms,
-            lanes=lanes,
-            width=width,
-            sidewalk=sw,
+        return _named_junction(
+            "dos",
+            variant,
+            lanes=2,
+            width=3.2,
+            sidewalk=2.5,
+            arms={"S": (-90.0, 160.0), "N": (90.0, 90.0), "W": (180.0, 80.0), "E": (0.0, 80.0)},
+            rows={"*": [("building", (1.5, 3), (13, 18), 12), ("pole", (-0.4, -0.3), (18, 25), 8)]},
             speed=13.0,
-            tl=True,
-            mid=("S", 30.0),
-            roadside=roadside,
             background="ground",
             seed=31,
         )
-    lanes, width, sw = 2, 3.5, 3.0
-    arms = {"S": (-90.0, 160.0), "N": (95.0, 90.0), "W": (172.0, 80.0), "E": (-8.0, 80.0)}
-    roadside = {
-        "*": [
-            row("tree", lanes * width + sw, (2.5, 8), (7, 12), start=12),
-            row("fence", lanes * width + sw, (0.6, 0.7), (0, 0), start=45, stop=150),
-            row("building", lanes * width + sw, (12, 16), (18, 30), start=20),
-        ]
-    }
-    return junction_spec(
-        name="dos-test",
-        family="dos",
-        variant=variant,
-        arms=arms,
-        lanes=lanes,
-        width=width,
-        sidewalk=sw,
+    return _named_junction(
+        "dos",
+        variant,
+        lanes=2,
+        width=3.5,
+        sidewalk=3.0,
+        arms={"S": (-90.0, 160.0), "N": (95.0, 90.0), "W": (172.0, 80.0), "E": (-8.0, 80.0)},
+        rows={
+            "*": [
+                ("tree", (2.5, 8), (7, 12), 12),
+                ("fence", (0.6, 0.7), (0, 0), 45, 150),
+                ("building", (12, 16), (18, 30), 20),
+            ]
+        },
         speed=13.0,
-        tl=True,
-        mid=("S", 30.0),
-        roadside=roadside,
         background="terrain",
         seed=32,
     )

@@ -162,26 +162,25 @@ def _missing_keys(raw: dict, full: dict, prefix: str = "") -> list[str]:
     return out
 
 
+def _git(*args: str) -> str:
+    """``git args`` in this file's checkout; its stdout."""
+    out = subprocess.run(
+        ["git", *args],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parent,
+        check=False,
+        timeout=5,
+    )
+    return out.stdout.strip()
+
+
 def git_hash() -> str:
+    """The checkout's commit, ``-dirty`` if it has uncommitted changes; ``unknown`` outside
+    a git checkout (an installed wheel)."""
     try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).resolve().parent,
-            check=False,
-            timeout=5,
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).resolve().parent,
-            check=False,
-            timeout=5,
-        )
-        h = out.stdout.strip() or "unknown"
-        return h + ("-dirty" if dirty.stdout.strip() else "")
+        h = _git("rev-parse", "HEAD") or "unknown"
+        return h + ("-dirty" if _git("status", "--porcelain") else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
