@@ -282,3 +282,23 @@ def test_speedup_is_vanillas_episodes_to_its_best_over_aegis_episodes_to_it(tmp_
     assert sp["low"] <= sp["ratio"] <= sp["high"]
     slow = [_curve_run(tmp_path, f"s{s}", [r - 300 for r in ramp]) for s in range(3)]
     assert speedup(slow, vanilla, boot=50, step=10)["ratio"] == 0.0  # AEGIS never reaches it
+
+
+def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
+    """Every run of the generalisation curve names its towns and, in the left turn, the
+    authors' time-out penalty; its overrides resolve to a valid config."""
+    from aegis.config import load_config, validate
+    from aegis.envs.town_draw import parse_towns
+    from aegis.reproduce.budget import town_runs
+
+    ctx = Context(root=tmp_path, budget=BUDGETS["smoke"], seeds=[0, 1])
+    for n, towns in ((1, [0]), (16, list(range(16)))):
+        runs = town_runs(ctx, "left_turn", "vanilla", n)
+        assert [r.seed for r in runs] == [0, 1]
+        over = [tuple(o.split("=", 1)) for o in runs[0].overrides]
+        cfg = load_config("td3", scenario="left_turn", overrides=over)
+        validate(cfg)
+        assert cfg["env"]["scenario_config"] == {"reward": {"timeout": -100.0}}
+        assert parse_towns(cfg["env"]["towns"]) == towns
+    four, sixteen = (town_runs(ctx, "left_turn", "aegis", n)[0] for n in (4, 16))
+    assert four.name != sixteen.name

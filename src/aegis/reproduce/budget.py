@@ -175,8 +175,19 @@ def towns_override(n: int) -> str:
     return "env.towns=[0]" if n == 1 else f"env.towns=0..{n - 1}"
 
 
+#: per scenario, what the generalisation runs add to the shipped recipe. Left turn: the
+#: authors' −100 on a time-out (a named reward term, weight 0 in the shipped YAML). Without
+#: it no run learned a drawn town in 16,000 decisions (1 and 4 towns: 0.0 everywhere); with it
+#: 2 of 3 seeds per method learned 16 drawn towns and drove 0.60–0.74 of 50 unseen ones
+#: (docs/training.md, "Drawn towns").
+GEN_OVERRIDES: dict[str, tuple[str, ...]] = {
+    "left_turn": ("env.scenario_config={reward: {timeout: -100.0}}",),
+}
+
+
 def town_runs(ctx: Context, scenario: str, method: str, n: int) -> list[RunSpec]:
-    return [ctx.td3(scenario, method, s, towns_override(n)) for s in ctx.seeds]
+    extra = (*GEN_OVERRIDES.get(scenario, ()), towns_override(n))
+    return [ctx.td3(scenario, method, s, *extra) for s in ctx.seeds]
 
 
 def town_evals(ctx: Context, scenario: str, method: str, n: int, town: str) -> list[EvalSpec]:
