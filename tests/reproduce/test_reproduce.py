@@ -37,19 +37,19 @@ PAPER_RESULTS = {  # every result the issue names, by target
 }
 
 
-def test_list_names_every_target():
-    r = subprocess.run(
-        [sys.executable, "-m", "aegis.reproduce", "--list"], capture_output=True, text=True
-    )
-    assert r.returncode == 0, r.stderr
-    listed = {line.split()[0] for line in r.stdout.splitlines() if line.strip()}
+def test_list_names_every_target(capsys):
+    """In-process (the subprocess path is the no-extra test below)."""
+    from aegis.reproduce.__main__ import main
+
+    assert main(["--list"]) == 0
+    out = capsys.readouterr().out
+    listed = {line.split()[0] for line in out.splitlines() if line.strip()}
     assert listed == set(TARGETS) == PAPER_RESULTS
-    bad = subprocess.run(
-        [sys.executable, "-m", "aegis.reproduce", "--target", "table9"],
-        capture_output=True,
-        text=True,
-    )
-    assert bad.returncode != 0 and "free_action_table" in bad.stderr
+    try:
+        rc = main(["--target", "table9"])
+    except SystemExit as exit_:
+        rc = exit_.code
+    assert rc not in (0, None) and "free_action_table" in capsys.readouterr().err
 
 
 def test_without_the_repro_extra_list_works_and_a_target_names_the_extra():
