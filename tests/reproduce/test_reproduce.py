@@ -286,17 +286,20 @@ def test_speedup_is_vanillas_episodes_to_its_best_over_aegis_episodes_to_it(tmp_
 
 def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
     """Every run of the generalisation curve names its towns and, in the left turn, the
-    authors' time-out penalty; its overrides resolve to a valid config."""
-    from aegis.config import load_config, validate
+    authors' time-out penalty; the command the grid runs resolves to a valid config."""
+    from aegis.config import validate
     from aegis.envs.town_draw import parse_towns
     from aegis.reproduce.budget import town_runs
+    from aegis.trainers.common import parse_cli
 
     ctx = Context(root=tmp_path, budget=BUDGETS["smoke"], seeds=[0, 1])
     for n, towns in ((1, [0]), (16, list(range(16)))):
         runs = town_runs(ctx, "left_turn", "vanilla", n)
         assert [r.seed for r in runs] == [0, 1]
-        over = [tuple(o.split("=", 1)) for o in runs[0].overrides]
-        cfg = load_config("td3", scenario="left_turn", overrides=over)
+        cmd = runs[0].command(tmp_path)
+        assert cmd[1:3] == ["-m", "aegis.trainers.td3"]
+        cfg, resume = parse_cli("td3", cmd[3:], "")  # the trainer's own argument parsing
+        assert not resume
         validate(cfg)
         assert cfg["env"]["scenario_config"] == {"reward": {"timeout": -100.0}}
         assert parse_towns(cfg["env"]["towns"]) == towns
