@@ -12,9 +12,13 @@ from gymnasium.utils.env_checker import check_env
 
 import aegis.envs  # noqa: F401  (registers aegis/*-v0)
 from aegis.envs.card import drive, honesty_failures
+from aegis.envs.registration import ENV_IDS
 from aegis.envs.scenarios import SCENARIOS, make_scenario
 from aegis.envs.town_draw import GEOMETRY, HELD_OUT_FROM, parse_town, parse_towns
 from aegis.envs.towns import FAMILIES, VARIANTS, build_town, town_spec
+
+#: the six shipped scenarios (not one a test module defines: its id is registered by that test)
+SHIPPED = sorted(ENV_IDS.values())
 
 #: the paper protocol's towns, as they were before towns could be drawn: they must not move
 NAMED_DIGESTS = {
@@ -112,7 +116,7 @@ def test_two_processes_building_one_town_at_once(tmp_path):
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
-@pytest.mark.parametrize("name", sorted(SCENARIOS))
+@pytest.mark.parametrize("name", SHIPPED)
 def test_gym_make_with_a_town_seed_passes_check_env(name):
     env_id = SCENARIOS[name].env_id
     env = gym.make(env_id, town=1234).unwrapped
@@ -147,7 +151,7 @@ def test_drawn_towns_are_honest():
     blind throttles crash, the scripted driver succeeds and earns most, full brake neither
     crashes nor arrives, DOS's hidden actor hides until its occluder, then shows."""
     with mp.get_context("spawn").Pool(2, maxtasksperchild=1) as pool:
-        cards = dict(pool.map(_card, sorted(SCENARIOS)))
+        cards = dict(pool.map(_card, SHIPPED))
     bad = {
         name: honesty_failures(rows, dos=SCENARIOS[name].n_cases > 0)
         for name, rows in cards.items()

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -51,17 +49,19 @@ def test_similarity_orders_a_matching_map_first():
     assert a["cc"].item() == pytest.approx(1.0)
 
 
-def test_eval_cli_rejects_what_is_not_a_run(tmp_path):
-    def run(*args):
-        return subprocess.run(
-            [sys.executable, "-m", "aegis.eval", *map(str, args)], capture_output=True, text=True
-        )
+def test_eval_cli_rejects_what_is_not_a_run(tmp_path, capsys):
+    from aegis.eval.__main__ import main
 
-    r = run(tmp_path)
-    assert r.returncode != 0 and "config.yaml" in r.stderr and "run directory" in r.stderr
+    def run(*args) -> tuple[int, str]:
+        with pytest.raises(SystemExit) as exit_:
+            main([str(a) for a in args])
+        return exit_.value.code, capsys.readouterr().err
+
+    code, err = run(tmp_path)
+    assert code == 2 and "config.yaml" in err and "run directory" in err
     (tmp_path / "config.yaml").write_text(json.dumps({"algo": "td3", "env": {}}))
-    r = run(tmp_path)
-    assert r.returncode != 0 and "best_actor.pt" in r.stderr
+    code, err = run(tmp_path)
+    assert code == 2 and "best_actor.pt" in err
     (tmp_path / "best_actor.pt").write_bytes(b"not a checkpoint")
-    r = run(tmp_path)
-    assert r.returncode != 0 and "best_actor.pt" in r.stderr and "corrupt" in r.stderr
+    code, err = run(tmp_path)
+    assert code == 2 and "best_actor.pt" in err and "corrupt" in err
