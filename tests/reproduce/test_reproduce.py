@@ -34,6 +34,7 @@ PAPER_RESULTS = {  # every result the issue names, by target
     "attention_video",
     "attention_video_dos",
     "generalisation",  # beyond the paper: success vs the number of training towns
+    "generalisation_car_following",
 }
 
 
@@ -305,3 +306,10 @@ def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
         assert parse_towns(cfg["env"]["towns"]) == towns
     four, sixteen = (town_runs(ctx, "left_turn", "aegis", n)[0] for n in (4, 16))
     assert four.name != sixteen.name
+    # car following: the shipped YAML's reward variant, no time-out term added
+    cmd = town_runs(ctx, "car_following", "aegis", 16)[0].command(tmp_path)
+    cfg, _ = parse_cli("td3", cmd[3:], "")
+    validate(cfg)
+    assert cfg["env"]["scenario"] == "car_following"
+    assert parse_towns(cfg["env"]["towns"]) == list(range(16))
+    assert cfg["env"]["scenario_config"]["reward"] == {"collision": -1000.0}

@@ -16,7 +16,6 @@ from aegis.reproduce.budget import (
     FRAMES,
     FREE_METHODS,
     GEN_METHODS,
-    GEN_SCENARIOS,
     TD3_SCENARIOS,
     Context,
     dos_evals,
@@ -244,35 +243,32 @@ def frames(ctx: Context) -> list[Path]:
     )
 
 
-def generalisation(ctx: Context) -> list[Path]:
+def generalisation(ctx: Context, scenario: str, name: str) -> list[Path]:
     """Success of each kept actor on the unseen drawn towns and in the paper's test town,
-    against the number of towns it trained on; a table and a figure per scenario."""
+    against the number of towns it trained on: the table ``name`` and its figure."""
     header = ["scenario", "training towns"]
     for m in GEN_METHODS:
         header += [f"{m}: unseen drawn towns", f"{m}: paper's test town"]
-    rows, recs, paths = [], [], []
-    for sc in GEN_SCENARIOS:
-        curve: dict[str, dict[str, list]] = {}
-        for n in ctx.budget.town_counts:
-            row = [sc, str(n)]
-            for m in GEN_METHODS:
-                for town in ("unseen", "test"):
-                    s = summarise(ctx, town_evals(ctx, sc, m, n, town), "success")
-                    row.append(stats.cell(s))
-                    recs.append(record(f"{sc} {n} towns", f"{m} {town}", s))
-                    curve.setdefault(f"{m} {town}", {"n": [], "mean": [], "lo": [], "hi": []})
-                    c = curve[f"{m} {town}"]
-                    c["n"].append(n)
-                    c["mean"].append(s["mean"])
-                    c["lo"].append(s["ci_low"])
-                    c["hi"].append(s["ci_high"])
-            rows.append(row)
-        paths += figures.generalisation_curve(curve, ctx.out / f"generalisation_{sc}", title=sc)
+    rows, recs = [], []
+    curve: dict[str, dict[str, list]] = {}
+    for n in ctx.budget.town_counts:
+        row = [scenario, str(n)]
+        for m in GEN_METHODS:
+            for town in ("unseen", "test"):
+                s = summarise(ctx, town_evals(ctx, scenario, m, n, town), "success")
+                row.append(stats.cell(s))
+                recs.append(record(f"{scenario} {n} towns", f"{m} {town}", s))
+                c = curve.setdefault(f"{m} {town}", {"n": [], "mean": [], "lo": [], "hi": []})
+                c["n"].append(n)
+                c["mean"].append(s["mean"])
+                c["lo"].append(s["ci_low"])
+                c["hi"].append(s["ci_high"])
+        rows.append(row)
+    fig = figures.generalisation_curve(
+        curve, ctx.out / f"generalisation_{scenario}", title=scenario
+    )
     note = _note(ctx, where=f"{ctx.budget.unseen_towns} unseen drawn towns and the test town")
-    return [
-        *stats.write_table(ctx.out / "generalisation", header, rows, records=recs, note=note),
-        *paths,
-    ]
+    return [*stats.write_table(ctx.out / name, header, rows, records=recs, note=note), *fig]
 
 
 CURVE_METHODS = ("aegis", "vanilla")

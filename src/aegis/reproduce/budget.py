@@ -164,9 +164,8 @@ def record(row: str, col: str, s: dict[str, float]) -> dict[str, Any]:
 
 FRAMES = (1, 3, 5)
 
-#: the generalisation curve's scenarios and methods (car following and DOS2 are further
-#: scenarios of the same target, not planned yet: docs/evaluation.md)
-GEN_SCENARIOS = ("left_turn",)
+#: the generalisation curve's methods; its scenarios are targets of their own
+#: (``generalisation``: the left turn; ``generalisation_car_following``); DOS2 is not planned
 GEN_METHODS = ("aegis", "vanilla")
 
 
@@ -188,6 +187,18 @@ GEN_OVERRIDES: dict[str, tuple[str, ...]] = {
 def town_runs(ctx: Context, scenario: str, method: str, n: int) -> list[RunSpec]:
     extra = (*GEN_OVERRIDES.get(scenario, ()), towns_override(n))
     return [ctx.td3(scenario, method, s, *extra) for s in ctx.seeds]
+
+
+def gen_evals(ctx: Context, scenario: str) -> list[EvalSpec]:
+    """The generalisation curve of one scenario: every method × number of towns × seed, each
+    kept actor on the unseen drawn towns and in the paper's test town."""
+    return [
+        e
+        for m in GEN_METHODS
+        for n in ctx.budget.town_counts
+        for town in ("unseen", "test")
+        for e in town_evals(ctx, scenario, m, n, town)
+    ]
 
 
 def town_evals(ctx: Context, scenario: str, method: str, n: int, town: str) -> list[EvalSpec]:

@@ -20,15 +20,13 @@ from aegis.reproduce.budget import (
     FIXED_ACTION,
     FRAMES,
     FREE_METHODS,
-    GEN_METHODS,
-    GEN_SCENARIOS,
     TD3_SCENARIOS,
     Context,
     all_evals,
     dos_evals,
     frame_evals,
     free_evals,
-    town_evals,
+    gen_evals,
 )
 from aegis.reproduce.grid import EvalSpec, RunSpec
 
@@ -159,17 +157,19 @@ TARGETS: dict[str, Target] = {
             "unseen-town success against the number of training towns (1, 4, 16, 64 drawn "
             "towns), AEGIS and Vanilla TD3, left turn: 50 unseen drawn towns and the paper's "
             "test town",
-            lambda ctx: [
-                e
-                for sc in GEN_SCENARIOS
-                for m in GEN_METHODS
-                for n in ctx.budget.town_counts
-                for town in ("unseen", "test")
-                for e in town_evals(ctx, sc, m, n, town)
-            ],
-            A.generalisation,
+            lambda ctx: gen_evals(ctx, "left_turn"),
+            lambda ctx: A.generalisation(ctx, "left_turn", "generalisation"),
             "Not in the paper (one CARLA training town); the paper's unseen-town success with "
             "one training town: left turn AEGIS 0.65, Vanilla 0.33 (Tab. 1).",
+        ),
+        Target(
+            "generalisation_car_following",
+            "the generalisation curve of car following: unseen-town success against the "
+            "number of training towns (1, 4, 16, 64 drawn towns), AEGIS and Vanilla TD3",
+            lambda ctx: gen_evals(ctx, "car_following"),
+            lambda ctx: A.generalisation(ctx, "car_following", "generalisation_car_following"),
+            "Not in the paper (one CARLA training town); the paper's unseen-town success with "
+            "one training town: car following AEGIS 0.62, Vanilla 0.18 (Tab. 1).",
         ),
         Target(
             "attention_video",
