@@ -293,23 +293,25 @@ def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
     from aegis.reproduce.budget import town_runs
     from aegis.trainers.common import parse_cli
 
-    ctx = Context(root=tmp_path, budget=BUDGETS["smoke"], seeds=[0, 1])
-    for n, towns in ((1, [0]), (16, list(range(16)))):
-        runs = town_runs(ctx, "left_turn", "vanilla", n)
-        assert [r.seed for r in runs] == [0, 1]
-        cmd = runs[0].command(tmp_path)
+    def resolved(run) -> dict:
+        cmd = run.command(tmp_path)
         assert cmd[1:3] == ["-m", "aegis.trainers.td3"]
         cfg, resume = parse_cli("td3", cmd[3:], "")  # the trainer's own argument parsing
         assert not resume
         validate(cfg)
+        return cfg
+
+    ctx = Context(root=tmp_path, budget=BUDGETS["smoke"], seeds=[0, 1])
+    for n, towns in ((1, [0]), (16, list(range(16)))):
+        runs = town_runs(ctx, "left_turn", "vanilla", n)
+        assert [r.seed for r in runs] == [0, 1]
+        cfg = resolved(runs[0])
         assert cfg["env"]["scenario_config"] == {"reward": {"timeout": -100.0}}
         assert parse_towns(cfg["env"]["towns"]) == towns
     four, sixteen = (town_runs(ctx, "left_turn", "aegis", n)[0] for n in (4, 16))
     assert four.name != sixteen.name
     # car following: the shipped YAML's reward variant, no time-out term added
-    cmd = town_runs(ctx, "car_following", "aegis", 16)[0].command(tmp_path)
-    cfg, _ = parse_cli("td3", cmd[3:], "")
-    validate(cfg)
+    cfg = resolved(town_runs(ctx, "car_following", "aegis", 16)[0])
     assert cfg["env"]["scenario"] == "car_following"
     assert parse_towns(cfg["env"]["towns"]) == list(range(16))
     assert cfg["env"]["scenario_config"]["reward"] == {"collision": -1000.0}

@@ -44,6 +44,17 @@ def _plan_free(**kw):
     return lambda ctx: all_evals(ctx, TD3_SCENARIOS, FREE_METHODS, free_evals, **kw)
 
 
+def _generalisation(name: str, scenario: str, description: str, paper: str) -> Target:
+    """The generalisation curve of one scenario: its runs, evaluations and table ``name``."""
+    return Target(
+        name,
+        description,
+        lambda ctx: gen_evals(ctx, scenario),
+        lambda ctx: A.generalisation(ctx, scenario, name),
+        paper,
+    )
+
+
 TARGETS: dict[str, Target] = {
     t.name: t
     for t in [
@@ -152,22 +163,20 @@ TARGETS: dict[str, Target] = {
             "achieved by Vanilla in fewer episodes, 270 % faster in car following and 150 % "
             "faster in the left turn.",
         ),
-        Target(
+        _generalisation(
             "generalisation",
+            "left_turn",
             "unseen-town success against the number of training towns (1, 4, 16, 64 drawn "
             "towns), AEGIS and Vanilla TD3, left turn: 50 unseen drawn towns and the paper's "
             "test town",
-            lambda ctx: gen_evals(ctx, "left_turn"),
-            lambda ctx: A.generalisation(ctx, "left_turn", "generalisation"),
             "Not in the paper (one CARLA training town); the paper's unseen-town success with "
             "one training town: left turn AEGIS 0.65, Vanilla 0.33 (Tab. 1).",
         ),
-        Target(
+        _generalisation(
             "generalisation_car_following",
+            "car_following",
             "the generalisation curve of car following: unseen-town success against the "
             "number of training towns (1, 4, 16, 64 drawn towns), AEGIS and Vanilla TD3",
-            lambda ctx: gen_evals(ctx, "car_following"),
-            lambda ctx: A.generalisation(ctx, "car_following", "generalisation_car_following"),
             "Not in the paper (one CARLA training town); the paper's unseen-town success with "
             "one training town: car following AEGIS 0.62, Vanilla 0.18 (Tab. 1).",
         ),
