@@ -38,6 +38,7 @@ from aegis.models import (
     TwinQValueNet,
     mlp,
 )
+from aegis.models.augment import RandomShift
 from aegis.models.exploration import AccelerationGaussianModule, ConstantWarmup, ExpertWarmup
 from aegis.models.policy import AttentionEncoder
 from aegis.replay import FrameStackReplay
@@ -389,6 +390,7 @@ def make_replay(cfg: dict[str, Any]) -> FrameStackReplay:
         frames=cfg["env"]["frames"],
         cameras=n_cameras(cfg["env"]["scenario"]),
         keep=REPLAY_KEYS,
+        transform=RandomShift(pad=r["shift"]) if r["shift"] else None,
     )
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -47,6 +48,9 @@ class FrameStackReplay:
             None = all.
         with_next: also store and rebuild ``("next", pixels_key)``; False for states
             without transitions (PPO's aggregated demonstrations: one frame per entry).
+        transform: applied to every sample once its stacks are rebuilt (as TorchRL's
+            ``ReplayBuffer(transform=...)``, which runs before them), e.g.
+            :class:`~aegis.models.augment.RandomShift`; None = none.
     """
 
     def __init__(
@@ -59,6 +63,7 @@ class FrameStackReplay:
         pixels_key: str = "pixels",
         keep: tuple | None = None,
         with_next: bool = True,
+        transform: Callable[[TensorDictBase], TensorDictBase] | None = None,
     ) -> None:
         if frames < 1 or cameras < 1:
             raise ValueError(f"frames and cameras must be >= 1, got {frames!r}, {cameras!r}")
@@ -66,6 +71,7 @@ class FrameStackReplay:
         self.frames, self.cameras, self.key = int(frames), int(cameras), pixels_key
         self.keep = None if keep is None else (*keep, "step_count", "steps_to_next_obs")
         self.with_next = bool(with_next)
+        self.transform = transform
 
     def __len__(self) -> int:
         return len(self.rb)
@@ -101,7 +107,7 @@ class FrameStackReplay:
         if not self.with_next:
             got = self._frames(idx, step, past.expand(len(idx), n), s.get("frame"))
             s.set(self.key, got.flatten(1, 2))
-            return s.exclude("frame")
+            return self._transformed(s.exclude("frame"))
         ahead = s.get("steps_to_next_obs", None)
         k = torch.ones_like(step) if ahead is None else ahead.reshape(-1).to(step.dtype)
         # one gather for both stacks: the N frames up to this entry, then the N − 1 before
@@ -111,7 +117,10 @@ class FrameStackReplay:
         obs, nxt = got[:, :n], torch.cat([got[:, n:], s.get(("next", "frame"))[:, None]], 1)
         s.set(self.key, obs.flatten(1, 2))
         s.set(("next", self.key), nxt.flatten(1, 2))
-        return s.exclude("frame", ("next", "frame"))
+        return self._transformed(s.exclude("frame", ("next", "frame")))
+
+    def _transformed(self, s: TensorDictBase) -> TensorDictBase:
+        return s if self.transform is None else self.transform(s)
 
     def _frames(
         self, idx: torch.Tensor, step: torch.Tensor, off: torch.Tensor, own: torch.Tensor

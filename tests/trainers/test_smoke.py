@@ -69,6 +69,8 @@ def test_td3_entry_point(tmp_path, method, recipe):
             "--optim.utd_ratio=0.2",
             "--eval.every_frames=100",
             *TD3_FAST,
+            # the random-shift augmentation of the sampled frames and their attention targets
+            *(["--replay_buffer.shift=3"] if method == "random" else []),
         ]
     )
     assert r.returncode == 0, r.stderr[-3000:]
@@ -86,6 +88,7 @@ def test_td3_entry_point(tmp_path, method, recipe):
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     assert cfg["method"] == method and cfg["env"]["scenario"] == "left_turn"
     assert cfg["recipe"] == recipe
+    assert cfg["replay_buffer"]["shift"] == (3 if method == "random" else 0)
     assert (run / "git.txt").read_text().strip()
     assert list(run.glob("replay-*"))
     summary = yaml.safe_load((run / "summary.yaml").read_text())

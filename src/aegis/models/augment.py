@@ -1,0 +1,101 @@
+"""Random-shift augmentation of sampled class-id frame stacks (DrQ, Kostrikov et al. 2021;
+DrQ-v2, Yarats et al. 2022).
+
+Each sampled transition's frame stack is translated by an integer offset drawn uniformly from
+``[-pad, pad]`` pixels per axis, the frame's border rows and columns repeated into the gap
+(DrQ's replicate padding followed by a random crop back to the frame's size). The frames hold
+class ids, so the shift is integer: no interpolation ever mixes two ids. The observation and
+the next observation get independent offsets, as in DrQ-v2.
+
+The human-attention target (``human_attention``, on the policy's token grid, whose cells are
+``TOKEN_STRIDE`` = 4 px) moves with its frame: by the same offset in token units, a
+fractional shift resampled bilinearly with zeros coming in at the border. The guidance loss
+normalises the map to a distribution again, so the mass shifted out is dropped.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+
+from aegis.attention.tokens import TOKEN_STRIDE
+
+
+def shift_frames(x: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+    """``out[b, c, i, j] = x[b, c, clamp(i + dy[b]), clamp(j + dx[b])]``: frames ``(B, C, H,
+    W)`` of any dtype translated by ``(−dy, −dx)`` px, the border repeated.
+
+    The frames are padded once by repeating their border, and each sample's window is picked
+    from the padded stack's view of all windows (~3 ms for 64 stacks of 3×45×80 uint8 on one
+    thread; per-element index gathers on uint8 took ~15 ms)."""
+    b, _, h, w = x.shape
+    p = int(torch.maximum(dy.abs().max(), dx.abs().max())) if b else 0
+    rows = torch.cat([x[:, :, :1].expand(-1, -1, p, -1), x, x[:, :, -1:].expand(-1, -1, p, -1)], 2)
+    xp = torch.cat(
+        [rows[..., :1].expand(-1, -1, -1, p), rows, rows[..., -1:].expand(-1, -1, -1, p)], 3
+    )
+    windows = xp.unfold(2, h, 1).unfold(3, w, 1)  # (B, C, 2p + 1, 2p + 1, H, W), a view
+    return windows.permute(0, 2, 3, 1, 4, 5)[torch.arange(b, device=x.device), dy + p, dx + p]
+
+
+def shift_maps(m: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor, cell: int) -> torch.Tensor:
+    """Maps ``(B, h, w)`` on a grid of ``cell``-px cells translated like :func:`shift_frames`
+    with the same pixel offsets: ``out(i, j) = m(i + dy/cell, j + dx/cell)``, bilinear, zero
+    outside the grid."""
+    h, w = m.shape[-2:]
+    ys = torch.arange(h, dtype=torch.float32, device=m.device)[None] + dy[:, None] / cell
+    xs = torch.arange(w, dtype=torch.float32, device=m.device)[None] + dx[:, None] / cell
+    # grid_sample's normalised coordinates (align_corners=True: −1 and 1 are the end cells)
+    gy = 2 * ys / max(h - 1, 1) - 1
+    gx = 2 * xs / max(w - 1, 1) - 1
+    grid = torch.stack(torch.broadcast_tensors(gx[:, None, :], gy[:, :, None]), dim=-1)
+    out = F.grid_sample(
+        m[:, None].float(), grid, mode="bilinear", padding_mode="zeros", align_corners=True
+    )
+    return out[:, 0].to(m.dtype)
+
+
+class RandomShift:
+    """A replay-sample transform (``FrameStackReplay(transform=...)``): every frame stack
+    under ``pixels_keys`` shifted by its own random offset, and the map under ``map_key``
+    with its observation's offset.
+
+    Args:
+        pad: the largest shift [px] per axis (DrQ-v2: 4 on 84×84 frames); > 0.
+        pixels_keys: the frame stacks ``(B, C, H, W)``; the first one's offsets also move
+            ``map_key``.
+        map_key: the observation's attention target on the token grid ``(B, h, w)``; skipped
+            when the sample does not hold it.
+        cell: the token grid's cell side [px].
+    """
+
+    def __init__(
+        self,
+        *,
+        pad: int,
+        pixels_keys: tuple[NestedKey, ...] = ("pixels", ("next", "pixels")),
+        map_key: NestedKey = "human_attention",
+        cell: int = TOKEN_STRIDE,
+    ) -> None:
+        if int(pad) != pad or pad < 1:
+            raise ValueError(f"random shift pad must be a positive integer [px], got {pad!r}")
+        self.pad, self.keys, self.map_key, self.cell = int(pad), pixels_keys, map_key, cell
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        for n, key in enumerate(self.keys):
+            x = td.get(key, None)
+            if x is None:
+                continue
+            flat = x.reshape(-1, *x.shape[-3:])
+            dy, dx = torch.randint(-self.pad, self.pad + 1, (2, flat.shape[0]), device=x.device)
+            td.set(key, shift_frames(flat, dy, dx).reshape(x.shape))
+            m = td.get(self.map_key, None) if n == 0 else None
+            if m is not None:
+                fm = m.reshape(-1, *m.shape[-2:])
+                td.set(self.map_key, shift_maps(fm, dy, dx, self.cell).reshape(m.shape))
+        return td
+
+    def __repr__(self) -> str:
+        return f"RandomShift(pad={self.pad})"
