@@ -28,8 +28,8 @@ def shift_frames(x: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor) -> torch.T
     W)`` of any dtype translated by ``(−dy, −dx)`` px, the border repeated.
 
     The frames are padded once by repeating their border, and each sample's window is picked
-    from the padded stack's view of all windows (~3 ms for 64 stacks of 3×45×80 uint8 on one
-    thread; per-element index gathers on uint8 took ~15 ms)."""
+    from the padded stack's view of all its windows (one copy; a per-pixel index gather of
+    uint8 frames is several times slower on the CPU)."""
     b, _, h, w = x.shape
     p = int(torch.maximum(dy.abs().max(), dx.abs().max())) if b else 0
     rows = torch.cat([x[:, :, :1].expand(-1, -1, p, -1), x, x[:, :, -1:].expand(-1, -1, p, -1)], 2)
