@@ -27,15 +27,12 @@ def shift_frames(x: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor) -> torch.T
     """``out[b, c, i, j] = x[b, c, clamp(i + dy[b]), clamp(j + dx[b])]``: frames ``(B, C, H,
     W)`` of any dtype translated by ``(−dy, −dx)`` px, the border repeated.
 
-    The frames are padded once by repeating their border, and each sample's window is picked
+    The frames are padded once (``F.pad``, replicate), and each sample's window is picked
     from the padded stack's view of all its windows (one copy; a per-pixel index gather of
     uint8 frames is several times slower on the CPU)."""
     b, _, h, w = x.shape
     p = int(torch.maximum(dy.abs().max(), dx.abs().max())) if b else 0
-    rows = torch.cat([x[:, :, :1].expand(-1, -1, p, -1), x, x[:, :, -1:].expand(-1, -1, p, -1)], 2)
-    xp = torch.cat(
-        [rows[..., :1].expand(-1, -1, -1, p), rows, rows[..., -1:].expand(-1, -1, -1, p)], 3
-    )
+    xp = F.pad(x, (p, p, p, p), mode="replicate")
     windows = xp.unfold(2, h, 1).unfold(3, w, 1)  # (B, C, 2p + 1, 2p + 1, H, W), a view
     return windows.permute(0, 2, 3, 1, 4, 5)[torch.arange(b, device=x.device), dy + p, dx + p]
 
