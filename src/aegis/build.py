@@ -38,7 +38,7 @@ from aegis.models import (
     TwinQValueNet,
     mlp,
 )
-from aegis.models.augment import RandomShift
+from aegis.models.augment import sample_augmentation
 from aegis.models.exploration import AccelerationGaussianModule, ConstantWarmup, ExpertWarmup
 from aegis.models.policy import AttentionEncoder
 from aegis.replay import FrameStackReplay
@@ -390,7 +390,7 @@ def make_replay(cfg: dict[str, Any]) -> FrameStackReplay:
         frames=cfg["env"]["frames"],
         cameras=n_cameras(cfg["env"]["scenario"]),
         keep=REPLAY_KEYS,
-        transform=RandomShift(pad=r["shift"]) if r["shift"] else None,
+        transform=sample_augmentation(shift=r["shift"], class_noise=r["class_noise"]),
     )
 
 

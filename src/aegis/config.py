@@ -81,8 +81,9 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "warmup_action": 0.5,  # warmup: constant — the action held (+ noise) [−1, 1]
     },
     # shift: random-shift augmentation of each sampled frame stack, ±shift px per axis (DrQ;
-    # aegis.models.augment.RandomShift); 0 = off
-    "replay_buffer": {"size": 38_400, "batch_size": 16, "shift": 0},
+    # aegis.models.augment.RandomShift); class_noise: segmentation noise on each sampled frame
+    # at this MaskCorruption level (aegis.models.augment.ClassNoise); 0 = off
+    "replay_buffer": {"size": 38_400, "batch_size": 16, "shift": 0, "class_noise": 0.0},
     # TD3 critic: one encoder shared by the two Q heads (the authors'), else two critics
     "network": {**_COMMON["network"], "shared_critic_encoder": True},
     "optim": {

@@ -59,6 +59,8 @@ MEANINGS: dict[str, str] = {
     "replay_buffer.batch_size": "transitions per TD3 update",
     "replay_buffer.shift": "TD3: random shift of each sampled frame stack (and its attention "
     "target), up to this many px per axis, the border repeated (DrQ); 0 = off",
+    "replay_buffer.class_noise": "TD3: segmentation noise (boundary jitter, class confusion, "
+    "dropout blocks) on each sampled frame, at this corruption level in [0, 1]; 0 = off",
     "bc.pretrain": "TD3: fit the actor to the scripted driver's warm-up actions before RL "
     "(imitation; --method bc always does)",
     "bc.updates": "behaviour-cloning updates (TD3: in the clone; PPO: per warm-up batch)",

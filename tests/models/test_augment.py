@@ -1,14 +1,26 @@
-"""Random-shift augmentation: integer shifts of class-id frames, the attention target moving
-with its frame, and the replay applying it to every sample."""
+"""Sample augmentations: integer shifts of class-id frames, the attention target moving with
+its frame; class-id noise matching the evaluation's corruption model; the replay applying them
+to every sample."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
 
 from aegis.attention.tokens import TOKEN_OFFSET, TOKEN_STRIDE, grid_shape
-from aegis.models.augment import RandomShift, shift_frames, shift_maps
+from aegis.envs import classes as C
+from aegis.envs.corruption import CONFUSABLE, corrupt
+from aegis.models.augment import (
+    Chain,
+    ClassNoise,
+    RandomShift,
+    corrupt_frames,
+    sample_augmentation,
+    shift_frames,
+    shift_maps,
+)
 from aegis.replay import FrameStackReplay
 
 
@@ -100,3 +112,75 @@ def test_the_replay_applies_it_to_every_sample():
 def test_a_bad_pad_is_refused(pad):
     with pytest.raises(ValueError, match="positive integer"):
         RandomShift(pad=pad)
+
+
+def _scene(n: int, seed: int = 0) -> torch.Tensor:
+    """``n`` blocky class-id frames 45×80: regions of road, sidewalk, cars, sky, buildings."""
+    g = torch.Generator().manual_seed(seed)
+    ids = torch.tensor([C.ROAD, C.SIDEWALK, C.CAR, C.SKY, C.BUILDING, C.POLE], dtype=torch.uint8)
+    cells = ids[torch.randint(0, len(ids), (n, 5, 8), generator=g)]
+    return cells.repeat_interleave(9, 1).repeat_interleave(10, 2)
+
+
+def test_class_noise_follows_the_evaluation_corruption_model():
+    """Per class of change (a boundary pixel moved, a confusable class swapped, a block
+    dropped), the batched torch noise changes the same share of pixels as the per-frame
+    numpy corruption the evaluation applies."""
+    x = _scene(64)
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    for level in (0.1, 0.4):
+        ours = corrupt_frames(x, level)
+        ref = torch.from_numpy(np.stack([corrupt(f, level, rng) for f in x.numpy()]))
+        for name, mask in (
+            ("dropped", lambda o: o == C.UNLABELED),
+            ("confused", lambda o: (o != x) & (o != C.UNLABELED)),
+        ):
+            a, b = mask(ours).float().mean().item(), mask(ref).float().mean().item()
+            assert a == pytest.approx(b, rel=0.25, abs=2e-3), (level, name, a, b)
+    assert torch.equal(corrupt_frames(x, 0.0), x)
+
+
+def test_class_noise_only_writes_ids_a_segmenter_could_confuse():
+    x = _scene(16, seed=1)
+    torch.manual_seed(1)
+    out = corrupt_frames(x, 1.0)
+    assert out.dtype == torch.uint8 and out.shape == x.shape
+    changed = out != x
+    assert changed.any()
+    interior = torch.zeros_like(x, dtype=torch.bool)  # pixels with four equal neighbours
+    interior[:, 1:-1, 1:-1] = (
+        (x[:, 1:-1, 1:-1] == x[:, :-2, 1:-1])
+        & (x[:, 1:-1, 1:-1] == x[:, 2:, 1:-1])
+        & (x[:, 1:-1, 1:-1] == x[:, 1:-1, :-2])
+        & (x[:, 1:-1, 1:-1] == x[:, 1:-1, 2:])
+    )
+    partner = torch.tensor([CONFUSABLE.get(i, i) for i in range(C.NUM_CLASSES)])[x.long()]
+    # inside a region, a pixel is only ever dropped or swapped for its partner
+    ok = (out == C.UNLABELED) | (out.long() == partner)
+    assert torch.all(ok | ~interior | ~changed)
+    # sky and poles have no partner: inside them, only dropout changes anything
+    fixed = interior & ((x == C.SKY) | (x == C.POLE))
+    assert torch.all((out[fixed] == x[fixed]) | (out[fixed] == C.UNLABELED))
+
+
+def test_class_noise_corrupts_each_stack_afresh_and_keeps_the_target():
+    x = _scene(8).reshape(2, 4, 45, 80)
+    att = torch.rand(2, 7, 16)
+    td = TensorDict(
+        {"pixels": x.clone(), ("next", "pixels"): x.clone(), "human_attention": att.clone()}, [2]
+    )
+    torch.manual_seed(2)
+    out = ClassNoise(level=0.3)(td)
+    assert not torch.equal(out["pixels"], x)
+    assert not torch.equal(out["pixels"], out["next", "pixels"])
+    assert torch.equal(out["human_attention"], att)
+
+
+def test_the_sample_augmentation_shifts_then_adds_noise():
+    assert sample_augmentation(shift=0, class_noise=0.0) is None
+    assert isinstance(sample_augmentation(shift=3, class_noise=0.0), Chain)
+    both = sample_augmentation(shift=3, class_noise=0.2)
+    assert [type(t) for t in both.transforms] == [RandomShift, ClassNoise]
+    with pytest.raises(ValueError, match=r"class-noise level must lie in \(0, 1\], got 1\.5"):
+        sample_augmentation(shift=0, class_noise=1.5)

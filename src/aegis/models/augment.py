@@ -11,9 +11,16 @@ The human-attention target (``human_attention``, on the policy's token grid, who
 ``TOKEN_STRIDE`` = 4 px) moves with its frame: by the same offset in token units, a
 fractional shift resampled bilinearly with zeros coming in at the border. The guidance loss
 normalises the map to a distribution again, so the mass shifted out is dropped.
+
+:class:`ClassNoise` is the other augmentation of a sampled stack: the segmentation-error
+model of :mod:`aegis.envs.corruption` (boundary jitter, class confusion, dropout blocks),
+vectorised over the batch and drawn afresh at every sample. The attention target is left as
+it is (where a driver looks does not move with a segmenter's mistakes).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -21,6 +28,10 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 
 from aegis.attention.tokens import TOKEN_STRIDE
+from aegis.envs import classes as C
+from aegis.envs.corruption import BLOCK, CONFUSABLE
+
+_NEIGHBOURS = torch.tensor([(-1, 0), (1, 0), (0, -1), (0, 1)])  # (dy, dx): up, down, left, right
 
 
 def shift_frames(x: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
@@ -96,3 +107,96 @@ class RandomShift:
 
     def __repr__(self) -> str:
         return f"RandomShift(pad={self.pad})"
+
+
+def corrupt_frames(x: torch.Tensor, level: float) -> torch.Tensor:
+    """Class-id frames ``(N, H, W)`` uint8 corrupted at ``level`` ∈ [0, 1] the way
+    :func:`aegis.envs.corruption.corrupt` corrupts one frame — each boundary pixel takes a
+    random 4-neighbour's class with probability ``level``, ``level / 2`` of the 8×8 blocks
+    swap confusable classes for their partners, ``level / 4`` become ``unlabeled`` — with
+    torch's global generator (a training run's seed fixes it), one pass for the batch."""
+    n, h, w = x.shape
+    edge = torch.zeros_like(x, dtype=torch.bool)
+    edge[:, :, :-1] |= x[:, :, :-1] != x[:, :, 1:]
+    edge[:, :-1, :] |= x[:, :-1, :] != x[:, 1:, :]
+    # random numbers for the boundary pixels and the changed blocks only (drawing one per
+    # pixel of the batch costs more than the rest of the noise together)
+    b, i, j = edge.nonzero(as_tuple=True)
+    flip = torch.rand(b.shape, device=x.device) < level
+    b, i, j = b[flip], i[flip], j[flip]
+    dy, dx = _NEIGHBOURS.to(x.device)[torch.randint(0, 4, b.shape, device=x.device)].T
+    out = x.clone()
+    out[b, i, j] = x[b, (i + dy).clamp(0, h - 1), (j + dx).clamp(0, w - 1)]
+    lut = torch.arange(C.NUM_CLASSES, dtype=x.dtype, device=x.device)
+    lut[list(CONFUSABLE)] = torch.tensor(list(CONFUSABLE.values()), dtype=x.dtype)
+
+    def blocks(share: float) -> torch.Tensor:
+        bh, bw = -(-h // BLOCK), -(-w // BLOCK)
+        m = torch.rand(n, bh, bw, device=x.device) < share
+        return m.repeat_interleave(BLOCK, 1).repeat_interleave(BLOCK, 2)[:, :h, :w]
+
+    sel = blocks(level / 2).nonzero(as_tuple=True)
+    ids = x[sel]
+    partner = lut[ids.long()]
+    swap = partner != ids
+    out[tuple(k[swap] for k in sel)] = partner[swap]
+    return out.masked_fill(blocks(level / 4), C.UNLABELED)
+
+
+class ClassNoise:
+    """A replay-sample transform: every frame of the stacks under ``pixels_keys`` corrupted
+    by :func:`corrupt_frames` at ``level``, each sample afresh.
+
+    Args:
+        level: corruption level in (0, 1] (:class:`~aegis.envs.corruption.MaskCorruption`'s
+            scale: 0.1 jitters a tenth of the boundary pixels, confuses 5 % of the blocks and
+            drops 2.5 %).
+        pixels_keys: the uint8 frame stacks ``(B, C, H, W)``.
+    """
+
+    def __init__(
+        self,
+        *,
+        level: float,
+        pixels_keys: tuple[NestedKey, ...] = ("pixels", ("next", "pixels")),
+    ) -> None:
+        if not 0.0 < level <= 1.0:
+            raise ValueError(f"class-noise level must lie in (0, 1], got {level!r}")
+        self.level, self.keys = float(level), pixels_keys
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        for key in self.keys:
+            x = td.get(key, None)
+            if x is not None:
+                flat = x.reshape(-1, *x.shape[-2:])
+                td.set(key, corrupt_frames(flat, self.level).reshape(x.shape))
+        return td
+
+    def __repr__(self) -> str:
+        return f"ClassNoise(level={self.level})"
+
+
+class Chain:
+    """Sample transforms applied in order (``Chain(RandomShift(...), ClassNoise(...))``)."""
+
+    def __init__(self, *transforms: Callable[[TensorDictBase], TensorDictBase]) -> None:
+        self.transforms = transforms
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        for t in self.transforms:
+            td = t(td)
+        return td
+
+    def __repr__(self) -> str:
+        return f"Chain({', '.join(map(repr, self.transforms))})"
+
+
+def sample_augmentation(*, shift: int, class_noise: float) -> Chain | None:
+    """The replay's sample transform for a random shift of ``shift`` px and class noise at
+    ``class_noise`` (each 0 = off): the shift first, so the noise lands on the frame as the
+    policy sees it; None when both are off."""
+    parts: Sequence[Callable[[TensorDictBase], TensorDictBase]] = [
+        *([RandomShift(pad=shift)] if shift else []),
+        *([ClassNoise(level=class_noise)] if class_noise else []),
+    ]
+    return Chain(*parts) if parts else None
