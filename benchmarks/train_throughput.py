@@ -19,6 +19,8 @@ value network on separate encoders (the earliest layout), on one shared trunk th
 runs twice (policy, then value), and on one trunk pass per minibatch (the trainer's), all
 with the class ids as one channel per frame; then the trainer's layout with the one-hot class
 groups of the DOS1 / DOS2 YAMLs; and what a run's updates cost at the shipped budget and epochs.
+Part 4 times the replay's sample augmentations (``replay_buffer.shift``, ``class_noise``) on
+a batch of the shipped recipe, beside that recipe's update on the same thread count.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from aegis.build import (
 )
 from aegis.config import load_config
 from aegis.envs.core import STATE_SIZE
+from aegis.models.augment import sample_augmentation
 
 PAPER_NAIVE = "~13 updates/s (1 thread), ~15 (2 threads) for a plain PyTorch version (issue #4)"
 
@@ -128,6 +131,28 @@ def updates_per_second(
     for _ in range(n):
         one()
     return n / (time.perf_counter() - t)
+
+
+def augmentation_seconds(
+    threads: int, n: int, *, batch: int, shift: int = 0, class_noise: float = 0.0
+) -> float:
+    """Seconds one sampled batch's augmentation takes (observation and next observation).
+    The frames are blocky (class regions of 9×10 px, like a rendered scene's boundaries):
+    the noise's cost grows with the boundary pixels, which uniform random ids make all."""
+    torch.set_num_threads(threads)
+    aug = sample_augmentation(shift=shift, class_noise=class_noise)
+    g = torch.Generator().manual_seed(0)
+
+    def blocky() -> torch.Tensor:
+        cells = torch.randint(0, 28, (batch, 3, 5, 8), dtype=torch.uint8, generator=g)
+        return cells.repeat_interleave(9, 2).repeat_interleave(10, 3)
+
+    td = TensorDict({"pixels": blocky(), ("next", "pixels"): blocky()}, [batch])
+    aug(td.clone())  # warm up
+    t0 = time.perf_counter()
+    for _ in range(n):
+        aug(td.clone())
+    return (time.perf_counter() - t0) / n
 
 
 def ppo_seconds_per_minibatch(
@@ -301,6 +326,16 @@ def main() -> None:
     ]
     for name, sec in prow:
         print(f"{name:48s} {sec:12.3f} {sec * per_run / 3600:8.2f} {prow[0][1] / sec:9.2f}")
+    upd = rows[4][2]  # the shipped recipe's update, 1 thread
+    print(f"\nsample augmentation, batch {big}, 1 thread (the update: {1e3 / upd:.0f} ms)\n")
+    print(f"{'':48s} {'ms/batch':>9s} {'vs update':>10s}")
+    for name, kw in (
+        ("random shift 3 px", {"shift": 3}),
+        ("class-id noise 0.1", {"class_noise": 0.1}),
+        ("both", {"shift": 3, "class_noise": 0.1}),
+    ):
+        sec = augmentation_seconds(1, 4 * args.updates, batch=big, **kw)
+        print(f"{name:48s} {sec * 1e3:9.1f} {sec * upd:10.1%}")
     torch.set_num_threads(2)
     sh = training_shares(args.frames, args.method)
     print(
