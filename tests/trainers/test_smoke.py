@@ -69,8 +69,12 @@ def test_td3_entry_point(tmp_path, method, recipe):
             "--optim.utd_ratio=0.2",
             "--eval.every_frames=100",
             *TD3_FAST,
-            # the random-shift augmentation of the sampled frames and their attention targets
-            *(["--replay_buffer.shift=3"] if method == "random" else []),
+            # the sample augmentations: random shift (frames and attention targets), class noise
+            *(
+                ["--replay_buffer.shift=3", "--replay_buffer.class_noise=0.2"]
+                if method == "random"
+                else []
+            ),
         ]
     )
     assert r.returncode == 0, r.stderr[-3000:]
@@ -89,6 +93,7 @@ def test_td3_entry_point(tmp_path, method, recipe):
     assert cfg["method"] == method and cfg["env"]["scenario"] == "left_turn"
     assert cfg["recipe"] == recipe
     assert cfg["replay_buffer"]["shift"] == (3 if method == "random" else 0)
+    assert cfg["replay_buffer"]["class_noise"] == (0.2 if method == "random" else 0.0)
     assert (run / "git.txt").read_text().strip()
     assert list(run.glob("replay-*"))
     summary = yaml.safe_load((run / "summary.yaml").read_text())
