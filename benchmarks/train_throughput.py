@@ -264,7 +264,7 @@ def main() -> None:
         ("optimised (shared twin encoder), 1 thread", 16, updates_per_second(1, args.updates)),
         ("optimised (shared twin encoder), 2 threads", 16, updates_per_second(2, args.updates)),
     ]
-    rows += [
+    shipped = [
         (
             f"reward recipe (state critic, delay {delay}), {t} thr",
             big,
@@ -272,6 +272,7 @@ def main() -> None:
         )
         for t in (1, 2)
     ]
+    rows += shipped
     if args.compile:
         rows.append(
             (
@@ -326,7 +327,7 @@ def main() -> None:
     ]
     for name, sec in prow:
         print(f"{name:48s} {sec:12.3f} {sec * per_run / 3600:8.2f} {prow[0][1] / sec:9.2f}")
-    upd = rows[4][2]  # the shipped recipe's update, 1 thread
+    upd = shipped[0][2]  # the shipped recipe's updates/s, 1 thread
     print(f"\nsample augmentation, batch {big}, 1 thread (the update: {1e3 / upd:.0f} ms)\n")
     print(f"{'':48s} {'ms/batch':>9s} {'vs update':>10s}")
     for name, kw in (

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
+from torchrl.envs.transforms import Compose
 
 from aegis.attention.tokens import TOKEN_OFFSET, TOKEN_STRIDE, grid_shape
 from aegis.envs import classes as C
 from aegis.envs.corruption import CONFUSABLE, corrupt
 from aegis.models.augment import (
-    Chain,
     ClassNoise,
     RandomShift,
     corrupt_frames,
@@ -179,7 +179,7 @@ def test_class_noise_corrupts_each_stack_afresh_and_keeps_the_target():
 
 def test_the_sample_augmentation_shifts_then_adds_noise():
     assert sample_augmentation(shift=0, class_noise=0.0) is None
-    assert isinstance(sample_augmentation(shift=3, class_noise=0.0), Chain)
+    assert isinstance(sample_augmentation(shift=3, class_noise=0.0), Compose)
     both = sample_augmentation(shift=3, class_noise=0.2)
     assert [type(t) for t in both.transforms] == [RandomShift, ClassNoise]
     with pytest.raises(ValueError, match=r"class-noise level must lie in \(0, 1\], got 1\.5"):

@@ -20,18 +20,19 @@ it is (where a driver looks does not move with a segmenter's mistakes).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-
 import torch
 import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
+from torchrl.envs.transforms import Compose, Transform
 
 from aegis.attention.tokens import TOKEN_STRIDE
 from aegis.envs import classes as C
 from aegis.envs.corruption import BLOCK, CONFUSABLE
 
 _NEIGHBOURS = torch.tensor([(-1, 0), (1, 0), (0, -1), (0, 1)])  # (dy, dx): up, down, left, right
+_PARTNER = torch.arange(C.NUM_CLASSES, dtype=torch.uint8)  # class id → its confusable partner
+_PARTNER[list(CONFUSABLE)] = torch.tensor(list(CONFUSABLE.values()), dtype=torch.uint8)
 
 
 def shift_frames(x: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
@@ -65,7 +66,7 @@ def shift_maps(m: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor, cell: int) -
     return out[:, 0].to(m.dtype)
 
 
-class RandomShift:
+class RandomShift(Transform):
     """A replay-sample transform (``FrameStackReplay(transform=...)``): every frame stack
     under ``pixels_keys`` shifted by its own random offset, and the map under ``map_key``
     with its observation's offset.
@@ -89,9 +90,10 @@ class RandomShift:
     ) -> None:
         if int(pad) != pad or pad < 1:
             raise ValueError(f"random shift pad must be a positive integer [px], got {pad!r}")
+        super().__init__()
         self.pad, self.keys, self.map_key, self.cell = int(pad), pixels_keys, map_key, cell
 
-    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
         for n, key in enumerate(self.keys):
             x = td.get(key, None)
             if x is None:
@@ -127,8 +129,6 @@ def corrupt_frames(x: torch.Tensor, level: float) -> torch.Tensor:
     dy, dx = _NEIGHBOURS.to(x.device)[torch.randint(0, 4, b.shape, device=x.device)].T
     out = x.clone()
     out[b, i, j] = x[b, (i + dy).clamp(0, h - 1), (j + dx).clamp(0, w - 1)]
-    lut = torch.arange(C.NUM_CLASSES, dtype=x.dtype, device=x.device)
-    lut[list(CONFUSABLE)] = torch.tensor(list(CONFUSABLE.values()), dtype=x.dtype)
 
     def blocks(share: float) -> torch.Tensor:
         bh, bw = -(-h // BLOCK), -(-w // BLOCK)
@@ -137,13 +137,13 @@ def corrupt_frames(x: torch.Tensor, level: float) -> torch.Tensor:
 
     sel = blocks(level / 2).nonzero(as_tuple=True)
     ids = x[sel]
-    partner = lut[ids.long()]
+    partner = _PARTNER.to(x.device)[ids.long()]
     swap = partner != ids
     out[tuple(k[swap] for k in sel)] = partner[swap]
     return out.masked_fill(blocks(level / 4), C.UNLABELED)
 
 
-class ClassNoise:
+class ClassNoise(Transform):
     """A replay-sample transform: every frame of the stacks under ``pixels_keys`` corrupted
     by :func:`corrupt_frames` at ``level``, each sample afresh.
 
@@ -162,9 +162,10 @@ class ClassNoise:
     ) -> None:
         if not 0.0 < level <= 1.0:
             raise ValueError(f"class-noise level must lie in (0, 1], got {level!r}")
+        super().__init__()
         self.level, self.keys = float(level), pixels_keys
 
-    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
         for key in self.keys:
             x = td.get(key, None)
             if x is not None:
@@ -176,27 +177,13 @@ class ClassNoise:
         return f"ClassNoise(level={self.level})"
 
 
-class Chain:
-    """Sample transforms applied in order (``Chain(RandomShift(...), ClassNoise(...))``)."""
-
-    def __init__(self, *transforms: Callable[[TensorDictBase], TensorDictBase]) -> None:
-        self.transforms = transforms
-
-    def __call__(self, td: TensorDictBase) -> TensorDictBase:
-        for t in self.transforms:
-            td = t(td)
-        return td
-
-    def __repr__(self) -> str:
-        return f"Chain({', '.join(map(repr, self.transforms))})"
-
-
-def sample_augmentation(*, shift: int, class_noise: float) -> Chain | None:
+def sample_augmentation(*, shift: int, class_noise: float) -> Compose | None:
     """The replay's sample transform for a random shift of ``shift`` px and class noise at
-    ``class_noise`` (each 0 = off): the shift first, so the noise lands on the frame as the
-    policy sees it; None when both are off."""
-    parts: Sequence[Callable[[TensorDictBase], TensorDictBase]] = [
-        *([RandomShift(pad=shift)] if shift else []),
-        *([ClassNoise(level=class_noise)] if class_noise else []),
-    ]
-    return Chain(*parts) if parts else None
+    ``class_noise`` (each 0 = off), as a TorchRL ``Compose``: the shift first, so the noise
+    lands on the frame as the policy sees it; None when both are off."""
+    parts: list[Transform] = []
+    if shift:
+        parts.append(RandomShift(pad=shift))
+    if class_noise:
+        parts.append(ClassNoise(level=class_noise))
+    return Compose(*parts) if parts else None
