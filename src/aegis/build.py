@@ -8,7 +8,7 @@ import functools
 from typing import Any
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torchrl.envs import CatFrames, Compose, EnvBase, ParallelEnv, StepCounter, TransformedEnv
 from torchrl.modules import (
     ActorValueOperator,
@@ -21,7 +21,7 @@ from torchrl.objectives.value import GAE
 
 from aegis.attention import HumanAttention
 from aegis.attention.tokens import grid_shape
-from aegis.config import METHODS, training_towns
+from aegis.config import METHODS, NOISE_PROCESSES, training_towns
 from aegis.envs.camera import rig
 from aegis.envs.classes import CLASS_GROUPS
 from aegis.envs.core import STATE_SIZE
@@ -39,7 +39,12 @@ from aegis.models import (
     mlp,
 )
 from aegis.models.augment import sample_augmentation
-from aegis.models.exploration import AccelerationGaussianModule, ConstantWarmup, ExpertWarmup
+from aegis.models.exploration import (
+    AccelerationGaussianModule,
+    ConstantWarmup,
+    ExpertWarmup,
+    OUExploration,
+)
 from aegis.models.policy import AttentionEncoder
 from aegis.replay import FrameStackReplay
 
@@ -123,13 +128,13 @@ def expert_labels(cfg: dict[str, Any]) -> bool:
     return expert_warmup(cfg)
 
 
-WARMUPS = ("expert", "random", "constant")
+WARMUPS = ("expert", "random", "constant", "noise")
 
 
 def expert_warmup(cfg: dict[str, Any]) -> bool:
     """Whether the replay warm-up drives with the scripted driver (``collector.warmup``:
     ``expert``; ``random`` = TorchRL's uniform actions, ``constant`` = ``warmup_action`` +
-    noise)."""
+    noise, ``noise`` = the exploration noise around a zero action)."""
     mode = cfg["collector"]["warmup"]
     if mode not in WARMUPS:
         raise ValueError(f"collector.warmup must be one of {WARMUPS}, got {mode!r}")
@@ -137,10 +142,11 @@ def expert_warmup(cfg: dict[str, Any]) -> bool:
 
 
 def module_warmup(cfg: dict[str, Any]) -> bool:
-    """Whether the warm-up is a policy module after the actor (scripted or constant), not
-    the collector's uniform random steps."""
+    """Whether the warm-up is a policy module after the actor (scripted, constant or the
+    exploration noise alone), not the collector's uniform random steps."""
     c = cfg["collector"]
-    return expert_warmup(cfg) or (c["warmup"] == "constant" and c["init_random_frames"] > 0)
+    own = c["warmup"] in ("constant", "noise")
+    return expert_warmup(cfg) or (own and c["init_random_frames"] > 0)
 
 
 def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -188,31 +194,61 @@ def make_td3_modules(cfg: dict[str, Any], action_spec) -> tuple[TensorDictModule
             in_keys=["pixels", "action"],
             out_keys=["state_action_value"],
         )
-    x = cfg["exploration"]
-    noise = {
-        "spec": action_spec,
-        "sigma_init": x["sigma_init"],
-        "sigma_end": x["sigma_end"],
-        "annealing_num_steps": x["annealing_frames"],
-    }
-    if x["space"] == "acceleration":
-        ego = ego_limits(cfg)
-        noise_module = AccelerationGaussianModule(
-            throttle=ego["max_accel"], brake=ego["max_brake"], **noise
-        )
-    else:
-        noise_module = AdditiveGaussianModule(**noise)
-    explore = TensorDictSequential(actor, noise_module)
+    noise_module = make_exploration_noise(cfg, action_spec)
     c = cfg["collector"]
+    explore = TensorDictSequential(actor)
+    if module_warmup(cfg) and c["warmup"] == "noise":
+        # a zero action while warming up, the exploration noise then added to it
+        explore.append(ConstantWarmup(frames=c["init_random_frames"], value=0.0))
+    explore.append(noise_module)
     if expert_warmup(cfg):
         explore.append(ExpertWarmup(frames=c["init_random_frames"], sigma=c["warmup_noise"]))
-    elif module_warmup(cfg):
+    elif module_warmup(cfg) and c["warmup"] == "constant":
         explore.append(
             ConstantWarmup(
                 frames=c["init_random_frames"], value=c["warmup_action"], sigma=c["warmup_noise"]
             )
         )
     return actor, critic, explore
+
+
+def make_exploration_noise(cfg: dict[str, Any], action_spec) -> TensorDictModuleBase:
+    """TD3's exploration noise (``exploration``): i.i.d. Gaussian (TorchRL's
+    ``AdditiveGaussianModule``) or Ornstein–Uhlenbeck (:class:`OUExploration`), on the
+    action or on the acceleration it commands, its std annealed ``sigma_init`` →
+    ``sigma_end`` over ``annealing_frames``."""
+    x = cfg["exploration"]
+    process = x.get("process", "gaussian")
+    if process not in NOISE_PROCESSES:
+        raise ValueError(f"exploration.process must be one of {NOISE_PROCESSES}, got {process!r}")
+    limits = {}
+    if x["space"] == "acceleration":
+        ego = ego_limits(cfg)
+        limits = {"throttle": ego["max_accel"], "brake": ego["max_brake"]}
+    if process == "ou":
+        return OUExploration(
+            spec=action_spec,
+            sigma_init=x["sigma_init"],
+            sigma_end=x["sigma_end"],
+            annealing_num_steps=x["annealing_frames"],
+            theta=x["theta"],
+            **limits,
+        )
+    noise = {
+        "spec": action_spec,
+        "sigma_init": x["sigma_init"],
+        "sigma_end": x["sigma_end"],
+        "annealing_num_steps": x["annealing_frames"],
+    }
+    if limits:
+        return AccelerationGaussianModule(**limits, **noise)
+    return AdditiveGaussianModule(**noise)
+
+
+def exploration_noise(explore: TensorDictSequential) -> TensorDictModuleBase:
+    """The noise module of a TD3 exploration policy (:func:`make_td3_modules`)."""
+    kinds = (AdditiveGaussianModule, OUExploration)
+    return next(m for m in explore.module if isinstance(m, kinds))
 
 
 def ego_limits(cfg: dict[str, Any]) -> dict[str, float]:

@@ -69,8 +69,9 @@ _COMMON: dict[str, Any] = {
 TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     "algo": "td3",
     # warm-up: the first init_random_frames are uniform random actions ("random", TorchRL's
-    # default), a constant action + N(0, warmup_noise²) ("constant"), or — imitation recipe and
-    # the bc baseline — the scripted driver + N(0, warmup_noise²) ("expert"); see
+    # default), a constant action + N(0, warmup_noise²) ("constant"), the exploration noise
+    # around a zero action ("noise"), or — imitation recipe and the bc baseline — the
+    # scripted driver + N(0, warmup_noise²) ("expert"); see
     # aegis.models.exploration
     "collector": {
         "workers": 1,  # env processes: 1 only (the frame-stack replay stores one stream)
@@ -97,12 +98,16 @@ TD3_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     },
     # space: action = N(0, σ²) added to the action (TorchRL's AdditiveGaussianModule);
     # acceleration = added to the acceleration it commands, in throttle units (mean zero in
-    # acceleration: aegis.models.exploration.AccelerationGaussianModule)
+    # acceleration: aegis.models.exploration.AccelerationGaussianModule). process: gaussian
+    # = i.i.d. per decision; ou = Ornstein–Uhlenbeck, mean reversion theta per decision,
+    # sigma its stationary std (aegis.models.exploration.OUExploration)
     "exploration": {
         "sigma_init": 0.5,
         "sigma_end": 0.05,
         "annealing_frames": 20_000,
         "space": "action",
+        "process": "gaussian",
+        "theta": 0.15,
     },
     # behaviour-cloning start: the actor is fitted (MSE) to the scripted driver's actions on
     # the warm-up frames, the critic then fitted to it (critic_updates, counted as updates).
@@ -208,6 +213,8 @@ CLASS_ENCODINGS = ("id", "groups")
 RECIPES = ("reward", "imitation")
 #: exploration.space values (TD3's exploration noise)
 NOISE_SPACES = ("action", "acceleration")
+#: exploration.process values (TD3's exploration noise)
+NOISE_PROCESSES = ("gaussian", "ou")
 #: network.critic values: what the critic (TD3) or the value head (PPO) reads
 CRITIC_INPUTS = ("pixels", "state")
 #: the shipped YAMLs (package data: a wheel install has them too)
@@ -396,6 +403,9 @@ def validate(cfg: dict[str, Any]) -> None:
     space = cfg.get("exploration", {}).get("space", "action")
     if space not in NOISE_SPACES:
         raise ValueError(f"exploration.space must be one of {NOISE_SPACES}, got {space!r}")
+    process = cfg.get("exploration", {}).get("process", "gaussian")
+    if process not in NOISE_PROCESSES:
+        raise ValueError(f"exploration.process must be one of {NOISE_PROCESSES}, got {process!r}")
     if cfg["network"]["critic"] not in CRITIC_INPUTS:
         raise ValueError(
             f"network.critic must be one of {CRITIC_INPUTS}, got {cfg['network']['critic']!r}"

@@ -52,7 +52,8 @@ MEANINGS: dict[str, str] = {
     "collector.frames_per_batch": "decisions collected between rounds of updates",
     "collector.init_random_frames": "warm-up decisions before learning starts",
     "collector.warmup": "the warm-up's driver: random (uniform actions) | constant "
-    "(warmup_action + noise) | expert (the scripted driver + noise; imitation and bc only)",
+    "(warmup_action + noise) | noise (the exploration noise around a zero action) | expert "
+    "(the scripted driver + noise; imitation and bc only)",
     "collector.warmup_noise": "std of the Gaussian noise on warm-up actions [action units]",
     "collector.warmup_action": "the action a constant warm-up holds, in [-1, 1]",
     "replay_buffer.size": "decisions the replay buffer holds",
@@ -83,6 +84,10 @@ MEANINGS: dict[str, str] = {
     "exploration.annealing_frames": "TD3: decisions over which the std falls linearly",
     "exploration.space": "TD3: action = noise added to the action | acceleration = added to "
     "the acceleration it commands (mean zero in acceleration)",
+    "exploration.process": "TD3: gaussian = i.i.d. noise per decision | ou = "
+    "Ornstein-Uhlenbeck (temporally correlated; sigma is its stationary std)",
+    "exploration.theta": "TD3, process ou: mean reversion per decision, in (0, 1] "
+    "(correlation time ~1/theta decisions)",
     "loss.alpha": "weight of the attention-guidance term α·KL(human ‖ machine attention)",
     "loss.beta": "weight of the time-to-collision head's MSE",
     "loss.guidance_updates": "actor updates the guidance term acts on (the first N)",

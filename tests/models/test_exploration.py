@@ -80,3 +80,72 @@ def test_acceleration_noise_is_mean_zero_in_acceleration_not_in_action():
     m = AccelerationGaussianModule(throttle=3.0, brake=8.0, **kw)
     m.step(10)
     assert float(m.sigma) == pytest.approx(0.05, abs=1e-6)  # TorchRL's annealing, unchanged
+
+
+def _ou_rollout(module, *, streams: int, steps: int, seed: int = 0) -> torch.Tensor:
+    """Actions of ``streams`` parallel episodes of ``steps`` decisions around a = 0."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.manual_seed(seed)
+    td = TensorDict({}, [streams])
+    out = []
+    with set_exploration_type(ExplorationType.RANDOM):
+        for t in range(steps):
+            td.set("action", torch.zeros(streams, 1))
+            td.set("step_count", torch.full((streams, 1), t, dtype=torch.int64))
+            out.append(module(td)["action"].clone())
+    return torch.stack(out, 1)[..., 0]  # (streams, steps)
+
+
+def test_ou_noise_has_its_stationary_std_and_correlation_and_restarts_each_episode():
+    """Per decision x ← (1 − θ)x + sε with the std of x settling at sigma: a lag-1
+    correlation of 1 − θ (i.i.d. noise: 0), and x = s·ε at an episode's first decision."""
+    from torchrl.data import Bounded
+
+    from aegis.models.exploration import OUExploration
+
+    kw = {"spec": Bounded(-1.0, 1.0, (1,)), "annealing_num_steps": 10, "theta": 0.15}
+    m = OUExploration(sigma_init=0.2, sigma_end=0.02, **kw)
+    a = _ou_rollout(m, streams=4000, steps=60)
+    late = a[:, 40:]
+    assert float(late.std()) == pytest.approx(0.2, rel=0.05)
+    lag1 = torch.corrcoef(torch.stack([late[:, :-1].reshape(-1), late[:, 1:].reshape(-1)]))[0, 1]
+    assert float(lag1) == pytest.approx(0.85, abs=0.03)
+    first = float(a[:, 0].std())
+    assert first == pytest.approx(0.2 * (2 * 0.15 - 0.15**2) ** 0.5, rel=0.06)
+    # a new episode (step_count 0 again) starts the process from zero, not where it was
+    again = _ou_rollout(m, streams=4000, steps=1, seed=1)
+    assert float(again.std()) == pytest.approx(first, rel=0.06)
+    m.step(10)
+    assert m.sigma == pytest.approx(0.02, abs=1e-6)
+
+
+def test_ou_noise_on_the_acceleration_is_mean_zero_there_and_off_when_evaluating():
+    from torchrl.data import Bounded
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from aegis.models.exploration import OUExploration
+
+    m = OUExploration(
+        spec=Bounded(-1.0, 1.0, (1,)),
+        sigma_init=0.3,
+        sigma_end=0.3,
+        annealing_num_steps=10,
+        theta=0.15,
+        throttle=3.0,
+        brake=8.0,
+    )
+    a = _ou_rollout(m, streams=4000, steps=40)
+    assert a.abs().max() <= 1.0
+    acc = torch.where(a >= 0, 3.0 * a, 8.0 * a)
+    assert abs(float(acc[:, 20:].mean())) < 0.05  # m/s²
+    assert float(acc[:, 20:].std()) == pytest.approx(0.9, rel=0.1)  # 0.3 throttle units
+    td = TensorDict({"action": torch.full((3, 1), 0.25), "step_count": torch.zeros(3, 1)}, [3])
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(m(td)["action"], torch.full((3, 1), 0.25))
+    with pytest.raises(ValueError, match="theta must be in"):
+        OUExploration(spec=m.spec, sigma_init=0.3, sigma_end=0.1, annealing_num_steps=1, theta=0)
+    with pytest.raises(ValueError, match="both throttle and brake"):
+        OUExploration(
+            spec=m.spec, sigma_init=0.3, sigma_end=0.1, annealing_num_steps=1, theta=0.1, brake=8
+        )

@@ -1,4 +1,9 @@
-"""Replay warm-up from the scripted driver (demonstration-seeded exploration).
+"""TD3's exploration: the replay warm-up and the noise on the policy's actions.
+
+Warm-ups: :class:`ExpertWarmup` (the scripted driver; imitation recipe and ``bc`` only) and
+:class:`ConstantWarmup` (a held action, or a zero action that the exploration noise then
+moves). Noise: :class:`AccelerationGaussianModule` (i.i.d., on the commanded acceleration)
+and :class:`OUExploration` (Ornstein–Uhlenbeck, on the action or the acceleration).
 
 TD3's usual warm-up fills the replay buffer with uniformly random actions. In the driving
 scenarios a uniform action in [−1, 1] is, on average, a brake (throttle ≤ 3 m/s², brake
@@ -14,10 +19,13 @@ state, so ``--resume`` continues it.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.modules import AdditiveGaussianModule
+from torchrl.envs.utils import ExplorationType, exploration_type
+from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 
 
 class ExpertWarmup(TensorDictModuleBase):
@@ -113,6 +121,23 @@ class ConstantWarmup(ExpertWarmup):
         return tensordict
 
 
+def to_acceleration(action: torch.Tensor, *, throttle: float, brake: float) -> torch.Tensor:
+    """The acceleration an action commands [m/s²]: ``a · throttle`` for ``a ≥ 0``, ``a ·
+    brake`` below."""
+    return torch.where(action >= 0, action * throttle, action * brake)
+
+
+def from_acceleration(acc: torch.Tensor, *, throttle: float, brake: float) -> torch.Tensor:
+    """The action that commands ``acc`` [m/s²] (inverse of :func:`to_acceleration`, not
+    clipped)."""
+    return torch.where(acc >= 0, acc / throttle, acc / brake)
+
+
+def _check_limits(throttle: float, brake: float) -> None:
+    if not (throttle > 0 and brake > 0):
+        raise ValueError(f"throttle and brake must be > 0, got {throttle!r}, {brake!r}")
+
+
 class AccelerationGaussianModule(AdditiveGaussianModule):
     """TorchRL's annealed additive Gaussian exploration, with the noise added to the
     *acceleration* the action commands instead of to the action.
@@ -130,15 +155,99 @@ class AccelerationGaussianModule(AdditiveGaussianModule):
     """
 
     def __init__(self, *, throttle: float, brake: float, **kwargs) -> None:
-        if not (throttle > 0 and brake > 0):
-            raise ValueError(f"throttle and brake must be > 0, got {throttle!r}, {brake!r}")
+        _check_limits(throttle, brake)
         super().__init__(**kwargs)
         self.throttle, self.brake = float(throttle), float(brake)
 
     def _add_noise(self, action: torch.Tensor) -> torch.Tensor:
         if self._spec is None:
             raise RuntimeError("spec has not been set: pass spec= at construction")
-        acc = torch.where(action >= 0, action * self.throttle, action * self.brake)
-        acc = acc + torch.randn_like(acc) * self.sigma * self.throttle
-        out = torch.where(acc >= 0, acc / self.throttle, acc / self.brake)
-        return self.spec[self.action_key].project(out)
+        lim = {"throttle": self.throttle, "brake": self.brake}
+        acc = to_acceleration(action, **lim) + torch.randn_like(action) * self.sigma * self.throttle
+        return self.spec[self.action_key].project(from_acceleration(acc, **lim))
+
+
+class OUExploration(OrnsteinUhlenbeckProcessModule):
+    """TorchRL's Ornstein–Uhlenbeck exploration, parametrised per decision and reset at
+    every episode start, optionally on the commanded acceleration.
+
+    Per decision the noise follows ``x ← (1 − θ)·x + s·ε`` (ε ~ N(0, 1), x = 0 at an
+    episode's first decision, recognised by ``step_count == 0`` from TorchRL's
+    ``StepCounter``), with ``s`` chosen so that its stationary std is ``sigma_init``;
+    TorchRL's ``eps`` scales it linearly down to ``sigma_end`` over ``annealing_num_steps``
+    frames. Its correlation time is ~1/θ decisions: where i.i.d. noise averages out within
+    a few decisions (an ego that jitters in place), correlated noise holds a throttle or a
+    brake for seconds, so an exploring ego waits and then goes, as a driver at a junction
+    does. With ``throttle`` and ``brake`` the noise is added in throttle units to the
+    acceleration the action commands (as :class:`AccelerationGaussianModule`), mean-zero in
+    acceleration; without them, to the action.
+
+    Args:
+        spec: the action spec (the result is projected onto it).
+        sigma_init, sigma_end: stationary std at the start and after annealing [action or
+            throttle units].
+        annealing_num_steps: frames over which the std falls linearly.
+        theta: mean reversion per decision, in (0, 1]; 1 = i.i.d. noise.
+        throttle, brake: the accelerations of ``a = +1`` and ``a = −1`` [m/s², positive];
+            both None = noise on the action.
+        step_count_key: key of the episode's decision count.
+    """
+
+    def __init__(
+        self,
+        *,
+        spec,
+        sigma_init: float,
+        sigma_end: float,
+        annealing_num_steps: int,
+        theta: float,
+        throttle: float | None = None,
+        brake: float | None = None,
+        step_count_key: str = "step_count",
+    ) -> None:
+        if not 0 < theta <= 1:
+            raise ValueError(f"theta must be in (0, 1], got {theta!r}")
+        if not 0 <= sigma_end <= sigma_init or sigma_init <= 0:
+            raise ValueError(
+                f"need 0 <= sigma_end <= sigma_init, sigma_init > 0, got {sigma_init!r}, "
+                f"{sigma_end!r}"
+            )
+        if (throttle is None) != (brake is None):
+            raise ValueError(f"give both throttle and brake or neither, got {throttle!r}, {brake!r}")
+        if throttle is not None:
+            _check_limits(throttle, brake)
+        # stationary variance of the AR(1) x ← (1 − θ)x + sε is s² / (2θ − θ²)
+        super().__init__(
+            spec=spec,
+            eps_init=1.0,
+            eps_end=sigma_end / sigma_init,
+            annealing_num_steps=annealing_num_steps,
+            theta=theta,
+            sigma=sigma_init * math.sqrt(2 * theta - theta**2),
+            dt=1.0,
+        )
+        self.sigma_init, self.theta = float(sigma_init), float(theta)
+        self.limits = None if throttle is None else {"throttle": throttle, "brake": brake}
+        self.step_count_key = step_count_key
+
+    @property
+    def sigma(self) -> float:
+        """The current stationary std of the noise."""
+        return self.sigma_init * float(self.eps)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if exploration_type() not in (ExplorationType.RANDOM, None):
+            return tensordict
+        key = self.ou.key
+        count = tensordict.get(self.step_count_key, None)
+        is_init = tensordict.get(self.is_init_key, None) if count is None else count == 0
+        # in throttle units: the noise's std is sigma in either space
+        scale = 1.0 if self.limits is None else self.limits["throttle"]
+        if self.limits is not None:
+            tensordict.set(key, to_acceleration(tensordict.get(key), **self.limits) / scale)
+        tensordict = self.ou.add_sample(tensordict, self.eps, is_init=is_init)
+        out = tensordict.get(key)
+        if self.limits is not None:
+            out = from_acceleration(out * scale, **self.limits)
+        tensordict.set(key, self.spec[key].project(out))
+        return tensordict

@@ -21,6 +21,7 @@ from torchrl.objectives import SoftUpdate
 from aegis.build import (
     add_attention,
     expert_warmup,
+    exploration_noise,
     make_env,
     make_replay,
     make_td3_loss,
@@ -285,7 +286,7 @@ class TD3(Algorithm):
 
     def batch_metrics(self, batch) -> dict[str, float]:
         return {
-            "train/sigma": float(self.explore[1].sigma),
+            "train/sigma": float(exploration_noise(self.explore).sigma),
             "train/lr_actor": self.learner.sch_a.get_last_lr()[0],
         }
 
