@@ -338,6 +338,14 @@ def scripted_reads(cfg: dict[str, Any]) -> list[str]:
     return out
 
 
+def _validate_exploration(x: dict[str, Any]) -> None:
+    space, process = x.get("space", "action"), x.get("process", "gaussian")
+    if space not in NOISE_SPACES:
+        raise ValueError(f"exploration.space must be one of {NOISE_SPACES}, got {space!r}")
+    if process not in NOISE_PROCESSES:
+        raise ValueError(f"exploration.process must be one of {NOISE_PROCESSES}, got {process!r}")
+
+
 def _validate_workers(cfg: dict[str, Any]) -> None:
     workers = cfg["collector"]["workers"]
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
@@ -400,12 +408,7 @@ def validate(cfg: dict[str, Any]) -> None:
                 "PPO's scripted warm-up fills the aggregated demonstrations: it needs "
                 f"loss.demo_replay > 0, got {cfg['loss']['demo_replay']!r}"
             )
-    space = cfg.get("exploration", {}).get("space", "action")
-    if space not in NOISE_SPACES:
-        raise ValueError(f"exploration.space must be one of {NOISE_SPACES}, got {space!r}")
-    process = cfg.get("exploration", {}).get("process", "gaussian")
-    if process not in NOISE_PROCESSES:
-        raise ValueError(f"exploration.process must be one of {NOISE_PROCESSES}, got {process!r}")
+    _validate_exploration(cfg.get("exploration", {}))
     if cfg["network"]["critic"] not in CRITIC_INPUTS:
         raise ValueError(
             f"network.critic must be one of {CRITIC_INPUTS}, got {cfg['network']['critic']!r}"

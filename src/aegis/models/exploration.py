@@ -213,7 +213,9 @@ class OUExploration(OrnsteinUhlenbeckProcessModule):
                 f"{sigma_end!r}"
             )
         if (throttle is None) != (brake is None):
-            raise ValueError(f"give both throttle and brake or neither, got {throttle!r}, {brake!r}")
+            raise ValueError(
+                f"give both throttle and brake or neither, got {throttle!r}, {brake!r}"
+            )
         if throttle is not None:
             _check_limits(throttle, brake)
         # stationary variance of the AR(1) x ← (1 − θ)x + sε is s² / (2θ − θ²)
