@@ -149,3 +149,34 @@ def test_ou_noise_on_the_acceleration_is_mean_zero_there_and_off_when_evaluating
         OUExploration(
             spec=m.spec, sigma_init=0.3, sigma_end=0.1, annealing_num_steps=1, theta=0.1, brake=8
         )
+
+
+def test_noise_warmup_drives_the_exploration_noise_around_a_zero_action():
+    """collector.warmup: noise — while warming up the actor's action is replaced by 0 and
+    the exploration noise (here OU on the acceleration) moves it; afterwards the actor's
+    own action gets the noise. The logged sigma is the noise module's."""
+    from torchrl.data import Bounded
+
+    from aegis.build import exploration_noise, make_td3_modules, module_warmup
+    from aegis.config import load_config
+    from aegis.models.exploration import ConstantWarmup, OUExploration
+
+    over = [
+        ("method", "vanilla"),
+        ("exploration.process", "ou"),
+        ("collector.warmup", "noise"),
+        ("collector.init_random_frames", "3"),
+    ]
+    cfg = load_config("td3", scenario="left_turn", overrides=over)
+    assert module_warmup(cfg)
+    _, _, explore = make_td3_modules(cfg, Bounded(-1.0, 1.0, (1,)))
+    kinds = [type(m) for m in explore.module[1:]]
+    assert kinds == [ConstantWarmup, OUExploration]
+    noise = exploration_noise(explore)
+    assert noise.limits == {"throttle": 3.0, "brake": 8.0} and noise.sigma == 0.5
+    warm = explore.module[1]
+    # the actor's action is overwritten while warming up, untouched after
+    td = TensorDict({"action": torch.full((4, 1), -1.0)}, [4])
+    assert torch.equal(warm(td.clone())["action"], torch.zeros(4, 1))
+    warm.step(3)
+    assert torch.equal(warm(td.clone())["action"], td["action"])
