@@ -25,6 +25,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from aegis.build import make_env, make_exploration_noise
 from aegis.config import load_config
+from aegis.eval.rollouts import episode_metrics, episode_steps
 
 log = logging.getLogger("exploration_reach")
 
@@ -91,22 +92,18 @@ def main() -> None:
             policy = TensorDictSequential(actor, make_exploration_noise(c, env.action_spec))
         env.set_seed(args.seed)
         torch.manual_seed(args.seed)
-        out = {"goal": 0.0, "collision": 0.0, "timeout": 0.0, "travelled": 0.0, "return": 0.0}
+        episodes = []
         with set_exploration_type(ExplorationType.RANDOM):
             for _ in range(args.episodes):
-                td = env.rollout(10_000, policy=policy, break_when_any_done=True)
-                last = td[-1]["next"]
-                goal, coll = bool(last["goal"]), bool(last["collision"])
-                out["goal"] += goal
-                out["collision"] += coll
-                out["timeout"] += not (goal or coll)
-                out["travelled"] += float(last["travelled"])
-                out["return"] += float(td["next", "reward"].sum())
+                td = env.rollout(episode_steps(env), policy=policy, break_when_any_done=True)
+                episodes.append(episode_metrics(td))
+        keys = ("success", "collision", "timeout", "travelled", "return")
+        out = {k: sum(e[k] for e in episodes) for k in keys}
         n = args.episodes
         log.info(
             "%-50s %8.2f %9.2f %8.2f %9.1f m %8.1f",
             label,
-            out["goal"] / n,
+            out["success"] / n,
             out["collision"] / n,
             out["timeout"] / n,
             out["travelled"] / n,

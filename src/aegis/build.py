@@ -21,7 +21,7 @@ from torchrl.objectives.value import GAE
 
 from aegis.attention import HumanAttention
 from aegis.attention.tokens import grid_shape
-from aegis.config import METHODS, NOISE_PROCESSES, training_towns
+from aegis.config import METHODS, training_towns, validate_exploration
 from aegis.envs.camera import rig
 from aegis.envs.classes import CLASS_GROUPS
 from aegis.envs.core import STATE_SIZE
@@ -218,14 +218,12 @@ def make_exploration_noise(cfg: dict[str, Any], action_spec) -> TensorDictModule
     action or on the acceleration it commands, its std annealed ``sigma_init`` →
     ``sigma_end`` over ``annealing_frames``."""
     x = cfg["exploration"]
-    process = x.get("process", "gaussian")
-    if process not in NOISE_PROCESSES:
-        raise ValueError(f"exploration.process must be one of {NOISE_PROCESSES}, got {process!r}")
+    validate_exploration(x)
     limits = {}
     if x["space"] == "acceleration":
         ego = ego_limits(cfg)
         limits = {"throttle": ego["max_accel"], "brake": ego["max_brake"]}
-    if process == "ou":
+    if x.get("process", "gaussian") == "ou":
         return OUExploration(
             spec=action_spec,
             sigma_init=x["sigma_init"],

@@ -338,7 +338,8 @@ def scripted_reads(cfg: dict[str, Any]) -> list[str]:
     return out
 
 
-def _validate_exploration(x: dict[str, Any]) -> None:
+def validate_exploration(x: dict[str, Any]) -> None:
+    """Refuse an unknown ``exploration.space`` or ``exploration.process``."""
     space, process = x.get("space", "action"), x.get("process", "gaussian")
     if space not in NOISE_SPACES:
         raise ValueError(f"exploration.space must be one of {NOISE_SPACES}, got {space!r}")
@@ -408,7 +409,7 @@ def validate(cfg: dict[str, Any]) -> None:
                 "PPO's scripted warm-up fills the aggregated demonstrations: it needs "
                 f"loss.demo_replay > 0, got {cfg['loss']['demo_replay']!r}"
             )
-    _validate_exploration(cfg.get("exploration", {}))
+    validate_exploration(cfg.get("exploration", {}))
     if cfg["network"]["critic"] not in CRITIC_INPUTS:
         raise ValueError(
             f"network.critic must be one of {CRITIC_INPUTS}, got {cfg['network']['critic']!r}"

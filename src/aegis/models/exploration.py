@@ -228,7 +228,7 @@ class OUExploration(OrnsteinUhlenbeckProcessModule):
             sigma=sigma_init * math.sqrt(2 * theta - theta**2),
             dt=1.0,
         )
-        self.sigma_init, self.theta = float(sigma_init), float(theta)
+        self.sigma_init = float(sigma_init)
         self.limits = None if throttle is None else {"throttle": throttle, "brake": brake}
         self.step_count_key = step_count_key
 
