@@ -114,38 +114,42 @@ def _named_junction(
     )
 
 
-def left_turn_town(variant: str) -> TownSpec:
-    """Unprotected left-turn junction: small orthogonal town (train) or a skewed cross
-    junction with two lanes, a bridge over water and vegetation (test)."""
-    if variant == "train":
-        return _named_junction(
-            "left_turn",
-            variant,
-            lanes=1,
-            width=3.2,
-            sidewalk=2.0,
-            arms={"S": (-90.0, 90.0), "N": (90.0, 110.0), "W": (180.0, 90.0), "E": (0.0, 90.0)},
-            rows={"*": [("building", (2, 4), (14, 20), 12), ("pole", (-0.4, -0.3), (20, 30), 10)]},
-            speed=11.0,
-            background="ground",
-            seed=21,
-        )
-    return _named_junction(
-        "left_turn",
-        variant,
-        lanes=2,
-        width=3.6,
-        sidewalk=3.0,
-        arms={"S": (-90.0, 90.0), "N": (78.0, 110.0), "W": (165.0, 120.0), "E": (-10.0, 90.0)},
-        rows={
+#: the left-turn family's named towns as :func:`_named_junction` arguments: a small
+#: orthogonal one-lane town (train) and a skewed two-lane cross junction with a bridge over
+#: water and vegetation (test). ``benchmarks/test_town_factors.py`` varies them one at a time.
+LEFT_TURN_TOWNS: dict[str, dict] = {
+    "train": {
+        "lanes": 1,
+        "width": 3.2,
+        "sidewalk": 2.0,
+        "arms": {"S": (-90.0, 90.0), "N": (90.0, 110.0), "W": (180.0, 90.0), "E": (0.0, 90.0)},
+        "rows": {"*": [("building", (2, 4), (14, 20), 12), ("pole", (-0.4, -0.3), (20, 30), 10)]},
+        "speed": 11.0,
+        "background": "ground",
+        "seed": 21,
+    },
+    "test": {
+        "lanes": 2,
+        "width": 3.6,
+        "sidewalk": 3.0,
+        "arms": {"S": (-90.0, 90.0), "N": (78.0, 110.0), "W": (165.0, 120.0), "E": (-10.0, 90.0)},
+        "rows": {
             "*": [("tree", (3, 10), (8, 14), 15), ("fence", (0.8, 0.9), (0, 0), 14, 45)],
             "W": [("building", (2, 5), (14, 22), 100)],
         },
-        speed=11.0,
-        background="terrain",
-        seed=22,
-        bridge_arm="W",
-    )
+        "speed": 11.0,
+        "background": "terrain",
+        "seed": 22,
+        "bridge_arm": "W",
+    },
+}
+
+
+def left_turn_town(variant: str, **changes) -> TownSpec:
+    """Unprotected left-turn junction: the named ``variant`` of :data:`LEFT_TURN_TOWNS`, with
+    ``changes`` (:func:`_named_junction` arguments) applied on top (none for the paper's
+    towns)."""
+    return _named_junction("left_turn", variant, **{**LEFT_TURN_TOWNS[variant], **changes})
 
 
 def dos_town(variant: str) -> TownSpec:
