@@ -287,7 +287,8 @@ def test_speedup_is_vanillas_episodes_to_its_best_over_aegis_episodes_to_it(tmp_
 
 def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
     """Every run of the generalisation curve names its towns and, in the left turn, the
-    authors' time-out penalty; the command the grid runs resolves to a valid config."""
+    authors' time-out penalty, the progress shaping and the OU exploration with its noise
+    warm-up; the command the grid runs resolves to a valid config."""
     from aegis.config import validate
     from aegis.envs.town_draw import parse_towns
     from aegis.reproduce.budget import town_runs
@@ -307,6 +308,10 @@ def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
         assert [r.seed for r in runs] == [0, 1]
         cfg = resolved(runs[0])
         assert cfg["env"]["scenario_config"] == {"reward": {"timeout": -100.0}}
+        assert cfg["loss"]["progress_shaping"] == 0.2
+        assert cfg["exploration"]["process"] == "ou"
+        assert cfg["exploration"]["space"] == "acceleration"  # the shipped YAML's, kept
+        assert cfg["collector"]["warmup"] == "noise"
         assert parse_towns(cfg["env"]["towns"]) == towns
     four, sixteen = (town_runs(ctx, "left_turn", "aegis", n)[0] for n in (4, 16))
     assert four.name != sixteen.name
@@ -315,3 +320,4 @@ def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
     assert cfg["env"]["scenario"] == "car_following"
     assert parse_towns(cfg["env"]["towns"]) == list(range(16))
     assert cfg["env"]["scenario_config"]["reward"] == {"collision": -1000.0}
+    assert cfg["exploration"]["process"] == "gaussian"

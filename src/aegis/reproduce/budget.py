@@ -175,15 +175,22 @@ def towns_override(n: int) -> str:
 
 
 #: per scenario, what the generalisation runs add to the shipped recipe. Left turn: the
-#: authors' −100 on a time-out (a named reward term, weight 0 in the shipped YAML) and
+#: authors' −100 on a time-out (a named reward term, weight 0 in the shipped YAML),
 #: potential-based progress shaping of 0.2 per metre (``loss.progress_shaping``; the printed
-#: return is unchanged). Without the time-out term no run learned a drawn town in 16,000
-#: decisions (1 and 4 towns: 0.0 everywhere); with it 2 of 3 seeds per method learned 16
-#: drawn towns and drove 0.60–0.74 of 50 unseen ones; with the shaping too, 3 of 3 AEGIS
-#: seeds and 2 of 3 Vanilla seeds learned them and drove 0.46–0.86 (docs/training.md,
-#: "Drawn towns").
+#: return is unchanged) and Ornstein–Uhlenbeck exploration on the commanded acceleration
+#: with a warm-up of that noise (``exploration.process: ou``, ``collector.warmup: noise``).
+#: Without the time-out term no run learned a drawn town in 16,000 decisions (1 and 4
+#: towns: 0.0 everywhere); with it and the shaping, whether a run left the start line was a
+#: matter of seed (3 of 3 AEGIS, 2 of 3 Vanilla seeds on 16 towns; seed 0 of AEGIS on 64
+#: towns waited); with the OU exploration every run tried learned its towns, and AEGIS on 64
+#: towns drove 0.76–0.98 of 50 unseen ones on 3 of 3 seeds (docs/training.md, "Drawn towns").
 GEN_OVERRIDES: dict[str, tuple[str, ...]] = {
-    "left_turn": ("env.scenario_config={reward: {timeout: -100.0}}", "loss.progress_shaping=0.2"),
+    "left_turn": (
+        "env.scenario_config={reward: {timeout: -100.0}}",
+        "loss.progress_shaping=0.2",
+        "exploration.process=ou",
+        "collector.warmup=noise",
+    ),
 }
 
 
