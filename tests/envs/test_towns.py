@@ -52,3 +52,20 @@ def test_left_turn_test_town_has_bridge_and_water():
     assert C.BRIDGE in {p.cls for p in scene.prisms}
     assert C.WATER in {c for c, _ in scene.ground}
     assert np.isfinite(scene.bounds).all()
+
+
+def test_left_turn_town_with_changes():
+    """A named left-turn town with one factor changed (benchmarks/test_town_factors.py):
+    only that factor differs, the named town itself is untouched, bad names are refused."""
+    from aegis.envs.towns import left_turn_town
+
+    paper = town_spec("left_turn", "test")
+    one_lane = left_turn_town("test", lanes=1)
+    assert one_lane.meta["lanes"] == 1 and paper.meta["lanes"] == 2
+    assert one_lane.meta["arms"] == paper.meta["arms"]
+    assert one_lane.digest() != paper.digest()
+    assert (
+        left_turn_town("test").digest() == paper.digest() == town_spec("left_turn", "test").digest()
+    )
+    with pytest.raises(ValueError, match="unknown town variant"):
+        left_turn_town("validation")

@@ -149,6 +149,8 @@ def left_turn_town(variant: str, **changes) -> TownSpec:
     """Unprotected left-turn junction: the named ``variant`` of :data:`LEFT_TURN_TOWNS`, with
     ``changes`` (:func:`_named_junction` arguments) applied on top (none for the paper's
     towns)."""
+    if variant not in LEFT_TURN_TOWNS:
+        raise ValueError(f"unknown town variant {variant!r}; valid: {list(LEFT_TURN_TOWNS)}")
     return _named_junction("left_turn", variant, **{**LEFT_TURN_TOWNS[variant], **changes})
 
 
