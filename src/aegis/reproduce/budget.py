@@ -182,8 +182,9 @@ def towns_override(n: int) -> str:
 #: Without the time-out term no run learned a drawn town in 16,000 decisions (1 and 4
 #: towns: 0.0 everywhere); with it and the shaping, whether a run left the start line was a
 #: matter of seed (3 of 3 AEGIS, 2 of 3 Vanilla seeds on 16 towns; seed 0 of AEGIS on 64
-#: towns waited); with the OU exploration every run tried learned its towns, and AEGIS on 64
-#: towns drove 0.76–0.98 of 50 unseen ones on 3 of 3 seeds (docs/training.md, "Drawn towns").
+#: towns waited); with the OU exploration 14 of the 15 runs tried learned their towns, and
+#: AEGIS on 64 towns drove 0.76–0.98 of 50 unseen ones on 3 of 3 seeds (docs/training.md,
+#: "Drawn towns").
 GEN_OVERRIDES: dict[str, tuple[str, ...]] = {
     "left_turn": (
         "env.scenario_config={reward: {timeout: -100.0}}",
