@@ -195,7 +195,8 @@ PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train
 # bounds the policy's pre-tanh std (None = unbounded; PPOPolicyHead); state_scale: false =
 # one learned std for all states (SB3 / TorchRL sota) instead of one per state;
 # scale_schedule [start, end] = a std that is not learned, linear in the collected frames from
-# start to end [pre-tanh units] (None = learned)
+# start to end [pre-tanh units] (None = learned); loc_offset is added to the policy's pre-tanh
+# mean: where the policy starts (0 = action 0; PPOPolicyHead)
 PPO_DEFAULTS["network"] = {
     **PPO_DEFAULTS["network"],
     "trunk_features": 0,
@@ -203,6 +204,7 @@ PPO_DEFAULTS["network"] = {
     "max_scale": None,
     "state_scale": True,
     "scale_schedule": None,
+    "loc_offset": 0.0,
 }
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}

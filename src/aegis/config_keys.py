@@ -45,6 +45,8 @@ MEANINGS: dict[str, str] = {
     "network.state_scale": "PPO: one std per state (true) or one learned std for all (false)",
     "network.scale_schedule": "PPO: [start, end] = a std that is not learned, linear in the "
     "collected frames [pre-tanh units]; None = learned",
+    "network.loc_offset": "PPO: added to the policy's pre-tanh mean, where the policy starts "
+    "[pre-tanh units]; 0 = action 0",
     "attention.grid": "grid of the attention target maps [rows, columns]; None = the policy's "
     "token grid",
     "attention.switch_off": "stop computing the target maps once the guidance window ends",

@@ -172,6 +172,23 @@ def test_ppo_head_with_a_fixed_std_that_is_not_learned():
         PPOPolicyHead(10, fixed_scale=0.4, max_scale=0.6)
 
 
+@pytest.mark.parametrize("kw", [{}, {"state_scale": False}, {"fixed_scale": 0.4}])
+def test_ppo_head_loc_offset_moves_where_the_policy_starts(kw):
+    """The offset is added to the pre-tanh mean of every head layout, and nothing else
+    changes; 0 is the plain head."""
+    torch.manual_seed(0)
+    plain = PPOPolicyHead(10, hidden=8, **kw)
+    moved = PPOPolicyHead(10, hidden=8, loc_offset=0.3, **kw)
+    moved.load_state_dict(plain.state_dict())
+    f = torch.randn(5, 10)
+    (l0, s0, t0), (l1, s1, t1) = plain(f), moved(f)
+    assert torch.allclose(l1, l0 + 0.3) and torch.equal(s0, s1) and torch.equal(t0, t1)
+    l1.sum().backward()  # the offset is a constant: the head's weights still learn the mean
+    assert moved.head[-1].bias.grad is not None
+    with pytest.raises(ValueError, match="loc_offset"):
+        PPOPolicyHead(10, loc_offset=float("nan"))
+
+
 def test_class_ids_as_one_scalar_channel_or_one_hot_groups():
     """Default: one channel per frame, id / (N − 1), cameras side by side. Groups: one 0/1
     channel per group and frame, 1 exactly where the pixel's class is in the group (sky in

@@ -226,6 +226,12 @@ class PPOPolicyHead(nn.Module):
             by the trainer between batches). PPO then improves the mean alone, so the spread
             cannot stand in for a brake, and a falling schedule brings the sampled driver
             that collects onto the deterministic one that is evaluated.
+        loc_offset: a constant added to the pre-tanh mean [pre-tanh units]: where the policy
+            starts. 0 (the default) starts at action 0, and TanhNormal samples around it are,
+            on average, a brake (full brake 8 m/s², full throttle 3 m/s²): the starting
+            driver crawls and times out. ~0.3 starts it at a mild throttle (tanh 0.29), whose
+            samples are about mean-zero in acceleration. Learning moves the mean anywhere
+            (the last layer's bias absorbs the offset); only the start changes.
     """
 
     def __init__(
@@ -237,8 +243,12 @@ class PPOPolicyHead(nn.Module):
         max_scale: float | None = None,
         state_scale: bool = True,
         fixed_scale: float | None = None,
+        loc_offset: float = 0.0,
     ) -> None:
         super().__init__()
+        if not math.isfinite(loc_offset):
+            raise ValueError(f"loc_offset must be finite, got {loc_offset!r}")
+        self.loc_offset = float(loc_offset)
         if fixed_scale is not None and (max_scale is not None or not state_scale):
             raise ValueError(
                 "fixed_scale replaces a learned std: leave max_scale None and "
@@ -273,19 +283,22 @@ class PPOPolicyHead(nn.Module):
         self.scale_now.fill_(scale)
 
     def forward(self, features: torch.Tensor):
+        ttc = TTC_RANGE * torch.sigmoid(self.ttc_head(features))
         if self.fixed:
             loc = self.head(features)
-            ttc = TTC_RANGE * torch.sigmoid(self.ttc_head(features))
-            return loc, self.scale_now.expand_as(loc), ttc
+            return self._offset(loc), self.scale_now.expand_as(loc), ttc
         if self.shared_scale is not None:
             loc, scale = self.shared_scale(self.head(features))
-            return loc, scale, TTC_RANGE * torch.sigmoid(self.ttc_head(features))
+            return self._offset(loc), scale, ttc
         loc, raw = self.head(features).chunk(2, dim=-1)
         if self.max_scale is None:
             scale = nn.functional.softplus(raw) + self.min_scale
         else:
             scale = self.min_scale + (self.max_scale - self.min_scale) * torch.sigmoid(raw)
-        return loc, scale, TTC_RANGE * torch.sigmoid(self.ttc_head(features))
+        return self._offset(loc), scale, ttc
+
+    def _offset(self, loc: torch.Tensor) -> torch.Tensor:
+        return loc + self.loc_offset if self.loc_offset else loc
 
 
 def _trunk(i: int, features: int) -> nn.Sequential:
