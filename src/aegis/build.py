@@ -339,7 +339,7 @@ def make_ppo_modules(cfg: dict[str, Any], action_spec) -> tuple[ProbabilisticAct
             max_scale=n["max_scale"],
             state_scale=n["state_scale"],
             fixed_scale=None if n["scale_schedule"] is None else n["scale_schedule"][0],
-            loc_offset=n.get("loc_offset", 0.0),  # runs from before the key
+            loc_offset=n["loc_offset"],
         ),
         in_keys=["features"],
         out_keys=["loc", "scale", "ttc_pred"],

@@ -100,6 +100,13 @@ def test_resume_takes_a_new_budget_and_refuses_another_run(tmp_path):
     (run / "config.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
     cfg = resumed_config("td3", run, [])
     assert cfg["env"]["towns"] is None and cfg["collector"]["workers"] == 1
+    # a PPO run made before network.loc_offset existed resumes (and evaluates) at offset 0
+    ppo = tmp_path / "ppo"
+    ppo.mkdir()
+    old = load_config("ppo", overrides=[("run_dir", str(ppo))])
+    del old["network"]["loc_offset"]
+    (ppo / "config.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
+    assert resumed_config("ppo", ppo, [])["network"]["loc_offset"] == 0.0
     # a config.yaml cut short by a kill is not a resolved config: refused, not defaulted
     text = (run / "config.yaml").read_text()
     (run / "config.yaml").write_text(text[: text.index("optim:")])

@@ -28,7 +28,7 @@ RESUME_FIXED = ("algo", "recipe", "method", "seed", "env.scenario", "env.frames"
 #: keys added to the config after runs were made without them; their defaults keep what such
 #: a run did, so a stored config lacking them resumes (with a log line) instead of being
 #: refused as truncated
-ADDED_KEYS = ("collector.workers", "env.towns")
+ADDED_KEYS = ("collector.workers", "env.towns", "network.loc_offset")
 
 
 class RunDirError(RuntimeError):
