@@ -208,6 +208,27 @@ PPO_DEFAULTS["network"] = {
 }
 
 DEFAULTS = {"td3": TD3_DEFAULTS, "ppo": PPO_DEFAULTS}
+#: keys added to the resolved config since the two recipes (2026-12-18), per algorithm, with
+#: the value that does what a run made before the key did (each was added with the earlier
+#: behaviour as its default). A run's stored ``config.yaml`` that lacks one of them loads with
+#: this value (``load_config(..., stored=True)``); one that lacks any other key is cut short,
+#: or predates the recipes (it has no ``recipe``).
+PRE_KEY_VALUES: dict[str, dict[str, Any]] = {
+    "td3": {
+        "env.towns": None,  # one named town
+        "collector.workers": 1,  # one env process
+        "replay_buffer.shift": 0,  # no random-shift augmentation
+        "replay_buffer.class_noise": 0.0,
+        "exploration.space": "action",  # Gaussian noise added to the action
+        "exploration.process": "gaussian",  # independent noise every decision
+        "exploration.theta": 0.15,  # read by the OU process only
+    },
+    "ppo": {
+        "env.towns": None,
+        "collector.workers": 1,
+        "network.loc_offset": 0.0,  # no offset on the policy's mean
+    },
+}
 #: the methods (paper Table 1 and baselines)
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
 #: network.class_encoding values (aegis.build.class_groups)
@@ -221,6 +242,18 @@ NOISE_PROCESSES = ("gaussian", "ou")
 CRITIC_INPUTS = ("pixels", "state")
 #: the shipped YAMLs (package data: a wheel install has them too)
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+
+
+def _pre_key_defaults(algo: str) -> dict[str, Any]:
+    """The defaults, with :data:`PRE_KEY_VALUES` in place of today's for the added keys."""
+    cfg = copy.deepcopy(DEFAULTS[algo])
+    for dotted, value in PRE_KEY_VALUES[algo].items():
+        *sections, key = dotted.split(".")
+        node = cfg
+        for part in sections:
+            node = node[part]
+        node[key] = copy.deepcopy(value)
+    return cfg
 
 
 def _merge(base: dict, over: dict, path: str = "") -> dict:
@@ -288,16 +321,19 @@ def load_config(
     path: str | Path | None = None,
     overrides: list[tuple[str, str]] = (),
     recipe: str | None = None,
+    stored: bool = False,
 ) -> dict[str, Any]:
     """Defaults ← YAML (``path``, or the scenario's YAML of ``recipe`` — default the reward
-    recipe — if shipped) ← overrides."""
+    recipe — if shipped) ← overrides. ``stored``: ``path`` is a run's resolved config; a key
+    it lacks that :data:`PRE_KEY_VALUES` names takes the value that does what the run did,
+    not today's default."""
     if algo not in DEFAULTS:
         raise ValueError(f"unknown algorithm {algo!r}; valid: {sorted(DEFAULTS)}")
     if scenario is not None and scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {sorted(SCENARIOS)}")
     if recipe is not None and recipe not in RECIPES:
         raise ValueError(f"unknown recipe {recipe!r}; valid: {list(RECIPES)}")
-    cfg = copy.deepcopy(DEFAULTS[algo])
+    cfg = _pre_key_defaults(algo) if stored else copy.deepcopy(DEFAULTS[algo])
     if path is None and scenario is not None:
         shipped = config_path(algo, scenario, recipe or "reward")
         if shipped.exists():

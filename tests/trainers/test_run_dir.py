@@ -6,14 +6,16 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
 import yaml
 
-from aegis.config import load_config
+from aegis.config import DEFAULTS, PRE_KEY_VALUES, load_config
 from aegis.trainers.common import (
     CheckpointClock,
     RunDirError,
@@ -23,6 +25,8 @@ from aegis.trainers.common import (
     resumed_config,
     save_checkpoint,
 )
+
+KEYS_AT_RECIPES = Path(__file__).resolve().parents[1] / "data" / "config_keys_at_recipes.json"
 
 
 def _cfg(run) -> dict:
@@ -94,23 +98,60 @@ def test_resume_takes_a_new_budget_and_refuses_another_run(tmp_path):
         resumed_config("td3", run, [], scenario="dos1")
     with pytest.raises(RunDirError, match="network="):
         resumed_config("td3", run, [("network.hidden", "32")])
-    # a run made before env.towns / collector.workers existed resumes with their defaults
-    old = yaml.safe_load((run / "config.yaml").read_text())
-    del old["env"]["towns"], old["collector"]["workers"]
-    (run / "config.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
-    cfg = resumed_config("td3", run, [])
-    assert cfg["env"]["towns"] is None and cfg["collector"]["workers"] == 1
-    # a PPO run made before network.loc_offset existed resumes (and evaluates) at offset 0
-    ppo = tmp_path / "ppo"
-    ppo.mkdir()
-    old = load_config("ppo", overrides=[("run_dir", str(ppo))])
-    del old["network"]["loc_offset"]
-    (ppo / "config.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
-    assert resumed_config("ppo", ppo, [])["network"]["loc_offset"] == 0.0
     # a config.yaml cut short by a kill is not a resolved config: refused, not defaulted
     text = (run / "config.yaml").read_text()
     (run / "config.yaml").write_text(text[: text.index("optim:")])
     with pytest.raises(RunDirError, match=r"config.yaml' is incomplete \(no optim"):
+        resumed_config("td3", run, [])
+
+
+def _flat(cfg: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in cfg.items():
+        if isinstance(v, dict) and v and k != "scenario_config":
+            out += _flat(v, f"{prefix}{k}.")
+        else:
+            out.append(prefix + k)
+    return out
+
+
+def test_every_key_added_since_the_recipes_says_what_a_run_before_it_did():
+    """Today's config keys are those of the recipes' first commit (frozen in
+    tests/data/config_keys_at_recipes.json) plus PRE_KEY_VALUES: a new key must say what a
+    run made before it did, or its runs would be refused as truncated when resumed."""
+    frozen = json.loads(KEYS_AT_RECIPES.read_text())
+    for algo, defaults in DEFAULTS.items():
+        added = sorted(set(_flat(defaults)) - set(frozen[algo]))
+        assert added == sorted(PRE_KEY_VALUES[algo]), algo
+
+
+@pytest.mark.parametrize("algo, key", [(a, k) for a, keys in PRE_KEY_VALUES.items() for k in keys])
+def test_a_run_from_before_a_key_resumes_and_evaluates_as_it_ran(tmp_path, algo, key):
+    from aegis.eval.run import load_config as load_run_config
+
+    run = tmp_path / "old"
+    run.mkdir()
+    cfg = load_config(algo, overrides=[("run_dir", str(run))])
+    *sections, last = key.split(".")
+    node = cfg
+    for part in sections:
+        node = node[part]
+    del node[last]
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    for got in (resumed_config(algo, run, []), load_run_config(run)):
+        node = got
+        for part in sections:
+            node = node[part]
+        assert node[last] == PRE_KEY_VALUES[algo][key]
+
+
+def test_a_run_from_before_the_recipes_is_refused_with_its_reason(tmp_path):
+    run = tmp_path / "older"
+    _stored(run)
+    old = yaml.safe_load((run / "config.yaml").read_text())
+    del old["recipe"], old["network"]["critic"]
+    (run / "config.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
+    with pytest.raises(RunDirError, match="predates the two recipes"):
         resumed_config("td3", run, [])
 
 

@@ -28,8 +28,8 @@ def load_config(run: Path) -> dict[str, Any]:
         raise ValueError(f"{str(path)!r} is not valid YAML: {err}") from err
     if not isinstance(cfg, dict) or "algo" not in cfg or cfg["algo"] not in DEFAULTS:
         raise ValueError(f"{str(path)!r} is not a trainer's config (no algo td3/ppo)")
-    # onto the defaults: a run directory from before a key was added still loads
-    return config.load_config(cfg["algo"], path=path)
+    # onto the defaults: a run from before a key was added loads as it ran (PRE_KEY_VALUES)
+    return config.load_config(cfg["algo"], path=path, stored=True)
 
 
 def load_actor(run: Path) -> tuple[dict[str, Any], torch.nn.Module, dict[str, Any]]:

@@ -18,17 +18,13 @@ import torch
 import yaml
 from torchrl.record.loggers import CSVLogger
 
-from aegis.config import load_config
+from aegis.config import PRE_KEY_VALUES, load_config
 
 log = logging.getLogger(__name__)
 
 #: config keys a resumed run must keep: changing one would make another run of the checkpoint
 #: (``network`` and ``env.frames``: another architecture, whose weights do not load)
 RESUME_FIXED = ("algo", "recipe", "method", "seed", "env.scenario", "env.frames", "network")
-#: keys added to the config after runs were made without them; their defaults keep what such
-#: a run did, so a stored config lacking them resumes (with a log line) instead of being
-#: refused as truncated
-ADDED_KEYS = ("collector.workers", "env.towns", "network.loc_offset")
 
 
 class RunDirError(RuntimeError):
@@ -121,18 +117,25 @@ def resumed_config(
     override of a :data:`RESUME_FIXED` key, a ``scenario`` other than the stored one, and a
     stored config that is not a whole resolved config (a truncated file)."""
     path = run / "config.yaml"
-    stored = load_config(algo, path=path)
-    missing = _missing_keys(stored_raw(path), stored)
-    older = [k for k in missing if k in ADDED_KEYS]
+    stored = load_config(algo, path=path, stored=True)
+    raw = stored_raw(path)
+    missing = _missing_keys(raw, stored)
+    older = [k for k in missing if k in PRE_KEY_VALUES[algo]]
     if older:
-        log.info("%s predates %s: resuming with the defaults", path, ", ".join(older))
-    missing = [k for k in missing if k not in ADDED_KEYS]
+        log.info("%s predates %s: resuming as the run did before them", path, ", ".join(older))
+    missing = [k for k in missing if k not in PRE_KEY_VALUES[algo]]
+    sections = [k for k in stored if k != "recipe"]
+    if "recipe" in missing and all(k in raw for k in sections):
+        raise RunDirError(
+            f"{str(path)!r} predates the two recipes (no recipe; aegis before 2026-12-18): "
+            "resume it with the aegis version that made it"
+        )
     if missing:
         raise RunDirError(
             f"{str(path)!r} is incomplete (no {', '.join(missing[:5])}): truncated? "
             "it cannot be resumed"
         )
-    cfg = load_config(algo, path=path, overrides=overrides)
+    cfg = load_config(algo, path=path, overrides=overrides, stored=True)
     if scenario is not None and scenario != stored["env"]["scenario"]:
         raise RunDirError(
             f"cannot resume {str(run)!r} as scenario {scenario!r}: its checkpoint is "
