@@ -19,7 +19,15 @@ def test_check_env(env_id):
         assert obs["pixels"].dtype == np.uint8
         assert {"ttc", "collision", "goal", "reward_terms"} <= set(info)
         _, _, _, _, info = env.step(np.array([0.2], np.float32))
-        assert set(info["reward_terms"]) == {"goal", "collision", "idle", "gap", "speed", "timeout"}
+        assert set(info["reward_terms"]) == {
+            "goal",
+            "collision",
+            "idle",
+            "gap",
+            "speed",
+            "timeout",
+            "ttc",
+        }
     finally:
         env.close()
 

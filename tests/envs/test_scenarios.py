@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aegis.envs.core import DrivingCore, gap_reward
+from aegis.envs.core import TTC_MAX, DrivingCore, gap_reward
 from aegis.envs.scenarios import SCENARIOS, make_scenario
 from aegis.envs.sumo_session import SumoSession
 from aegis.envs.world import Actors
@@ -88,9 +88,10 @@ def test_pedestrian_collision_detected(core_factory, name):
     core = core_factory(name, case=1)
     core.reset(0)
     core._v0 = core.world.ego.speed
-    hit_ped = False
+    hit_ped, warned = False, 0
     for _ in range(400):
         _, _, term, trunc, info = core.step(_keep_speed(core))
+        warned += info["reward_terms"]["ttc"] < 0.0  # the pedestrian closing on the path
         if term or trunc:
             a = core.world.actors
             if info["collision"] and "ped" in a.ids:
@@ -98,6 +99,7 @@ def test_pedestrian_collision_detected(core_factory, name):
                 hit_ped = float(np.linalg.norm(a.xy[i] - core.world.ego.xy)) < 4.0
             break
     assert info["collision"] and hit_ped
+    assert warned >= 5  # the ttc term reads the pedestrian ≥ 0.5 s before the crash
 
 
 @pytest.mark.parametrize(("name", "occluders"), [("dos1", "parked"), ("dos2", "occ")])
@@ -304,6 +306,29 @@ def test_timeout_and_speed_are_named_terms_off_in_eq_1(core_factory):
     assert core.cfg["reward"]["timeout"] == 0.0 and core.cfg["reward"]["speed"] == 0.0
     idle = core.cfg["reward"]["idle"] * info["reward_terms"]["idle"]
     assert reward == pytest.approx(idle)  # nothing for the timeout in Eq. 1
+
+
+def test_ttc_term_is_the_ttc_below_its_clip_and_weighted_from_config(core_factory):
+    """``ttc`` is TTC − 5 s each step (0 when nothing closes within 5 s, ≤ 0 otherwise), off
+    in Eq. 1; with a weight, the reward carries weight × term and nothing else changes."""
+    returns = {}
+    for w in (0.0, 0.5):
+        core = core_factory("car_following", config={"reward": {"ttc": w}})
+        core.reset(0)
+        total, terms, closing = 0.0, 0.0, 0
+        for _ in range(300):  # full throttle into the lead
+            _, reward, term, trunc, info = core.step(1.0)
+            total, terms = total + reward, terms + info["reward_terms"]["ttc"]
+            assert info["reward_terms"]["ttc"] == pytest.approx(info["ttc"] - TTC_MAX)
+            closing += info["ttc"] < TTC_MAX
+            if term or trunc:
+                break
+        assert info["collision"] and closing > 0 and terms < 0.0
+        returns[w] = (total, terms)
+    assert core.cfg["reward"]["ttc"] == 0.5
+    (r0, t0), (r1, t1) = returns[0.0], returns[0.5]
+    assert t1 == pytest.approx(t0)  # same seed, same rollout
+    assert r1 == pytest.approx(r0 + 0.5 * t0)
 
 
 @pytest.mark.parametrize("name", ["left_turn", "dos3"])

@@ -309,6 +309,9 @@ class DrivingCore:
             "idle": float(stopped),
             "gap": r_gap,
             "speed": ego.speed,  # [m/s]: the authors' +v/8 per step (weight 0 in Eq. 1)
+            # [s] ≤ 0: how far the TTC is below its 5 s clip, 0 when nothing closes within
+            # 5 s; a brake that opens the TTC pays at once (weight 0 in Eq. 1)
+            "ttc": ttc - TTC_MAX,
             "timeout": 0.0,  # set by step() when the time limit ends the episode
         }
         return StepInfo(ttc, gap, ego.speed, travelled, hit, goal, terms)

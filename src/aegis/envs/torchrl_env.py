@@ -33,7 +33,7 @@ from aegis.envs.core import (
 from aegis.envs.pixel_driver import PixelDriver
 from aegis.envs.scenarios import make_scenario, scenario_class
 
-REWARD_TERMS = ("goal", "collision", "idle", "gap", "speed", "timeout")
+REWARD_TERMS = ("goal", "collision", "idle", "gap", "speed", "timeout", "ttc")
 #: towns whose scenario (parsed net, geometry) a multi-town env keeps for its next visit
 SCENARIO_CACHE = 16
 #: who labels ``expert_action`` (AegisEnv ``teacher``)

@@ -152,9 +152,10 @@ class Scenario(ABC):
         return {
             "time_limit": 300,  # [steps]
             "step_length": 0.1,  # [s]
-            # the printed Eq. 1's terms; speed (the ego's speed [m/s] each step) and timeout
-            # (the episode ran out of time), which the authors' code also rewarded, are 0
-            # there: named variants, docs/scenarios.md
+            # the printed Eq. 1's terms; speed (the ego's speed [m/s] each step), timeout
+            # (the episode ran out of time) and ttc (TTC − 5 s each step, ≤ 0), which the
+            # authors' code also rewarded in some form, are 0 there: named variants,
+            # docs/scenarios.md
             "reward": {
                 "goal": 100.0,
                 "collision": -100.0,
@@ -162,6 +163,7 @@ class Scenario(ABC):
                 "gap": 0.0,
                 "speed": 0.0,
                 "timeout": 0.0,
+                "ttc": 0.0,
             },
             "ego": {"max_accel": 3.0, "max_brake": 8.0, "max_speed": 15.0},  # [m/s², m/s]
             "stop_speed": 0.1,  # below this the ego counts as stopped [m/s]
