@@ -187,6 +187,8 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         # weight of the states where the scripted driver brakes hard (expert_action < -0.5)
         # in the demonstration term's mean (1 = plain)
         "demo_brake_weight": 1.0,
+        # potential-based progress shaping of the reward GAE reads [reward / m]; 0 = off
+        "progress_shaping": 0.0,
     },
 }
 PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}
@@ -227,6 +229,7 @@ PRE_KEY_VALUES: dict[str, dict[str, Any]] = {
         "env.towns": None,
         "collector.workers": 1,
         "network.loc_offset": 0.0,  # no offset on the policy's mean
+        "loss.progress_shaping": 0.0,  # the printed reward
     },
 }
 #: the methods (paper Table 1 and baselines)

@@ -104,7 +104,8 @@ MEANINGS: dict[str, str] = {
     "loss.demo_q_filter": "TD3: keep a demonstration only where Q prefers it (Q-filter)",
     "loss.demo_all": "TD3: label every transition with the scripted driver's action "
     "(DAgger-style), not only the warm-up ones",
-    "loss.progress_shaping": "TD3: potential-based progress shaping [reward / m]; 0 = off",
+    "loss.progress_shaping": "potential-based progress shaping of the learning reward (TD3's"
+    " replay, PPO's GAE) [reward / m]; 0 = off",
     "loss.clip": "PPO: clip range of the probability ratio",
     "loss.gae_lambda": "PPO: GAE λ",
     "loss.value_coef": "PPO: weight of the value loss",

@@ -39,3 +39,24 @@ def test_zero_weight_is_identity_and_negative_raises():
     assert shape_progress(b, gamma=0.9, weight=0.0)["next", "reward"].abs().sum() == 0
     with pytest.raises(ValueError, match="weight"):
         shape_progress(b, gamma=0.9, weight=-1.0)
+
+
+def test_ppo_advantages_read_the_shaped_reward():
+    """PPO's GAE sees the shaped reward: with a zero value, the advantage is the
+    (γλ)-discounted sum of the rewards ahead, here of F alone (the printed reward is 0)."""
+    from tensordict.nn import TensorDictModule
+    from torchrl.objectives.value import GAE
+
+    from aegis.trainers.ppo import advantages
+
+    value = TensorDictModule(
+        torch.nn.Linear(1, 1, bias=False), in_keys=["travelled"], out_keys=["state_value"]
+    )
+    torch.nn.init.zeros_(value.module.weight)
+    gamma, lmbda = 0.9, 0.5
+    gae = GAE(gamma=gamma, lmbda=lmbda, value_network=value)
+    for weight, want in ((0.0, [0.0, 0.0]), (0.5, [0.9 + gamma * lmbda * -1.0, -1.0])):
+        b = _episode([0.0, 2.0, 5.0])
+        b["next", "done"] = b["next", "terminated"].clone()
+        advantages(b, gae, gamma=gamma, shaping=weight)
+        torch.testing.assert_close(b["advantage"][:, 0], torch.tensor(want))

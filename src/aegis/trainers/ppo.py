@@ -34,6 +34,7 @@ from aegis.trainers import skeleton
 from aegis.trainers.common import restored, run_main, trainable
 from aegis.trainers.loop import phase, shut_down, value_metrics
 from aegis.trainers.progress import Progress
+from aegis.trainers.shaping import shape_progress
 from aegis.trainers.skeleton import Algorithm, Save
 
 log = logging.getLogger(__name__)
@@ -99,6 +100,15 @@ def ppo_epochs(
     return n, out, {k: sum(v) / len(v) for k, v in seen.items()}
 
 
+def advantages(batch, gae, *, gamma: float, shaping: float) -> None:
+    """GAE (``advantage``, ``value_target``) of the learning reward, in place: the printed
+    ``("next", "reward")`` plus the potential-based progress shaping of ``shaping`` reward
+    per metre (:func:`~aegis.trainers.shaping.shape_progress`; 0 = the printed reward)."""
+    shape_progress(batch, gamma=gamma, weight=shaping)
+    with torch.no_grad():
+        gae(batch)
+
+
 def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: int) -> float:
     """Behaviour cloning of the scripted driver: ``updates`` Adam steps (an optimiser of its
     own, ``lr``) of the demonstration term's measure (:meth:`GuidedPPOLoss.imitation`:
@@ -141,6 +151,7 @@ class PPO(Algorithm):
         self.total_frames = cfg["total_frames"]
         self.scale_schedule = cfg["network"]["scale_schedule"]
         self.demo_replay = cfg["loss"]["demo_replay"]
+        self.gamma, self.shaping = cfg["loss"]["gamma"], cfg["loss"]["progress_shaping"]
         self.head = next(m for m in self.actor.modules() if isinstance(m, PPOPolicyHead))
         self.warm = self.cenv = None
 
@@ -184,12 +195,12 @@ class PPO(Algorithm):
         )
 
     def learn(self, batch, p: Progress, *, bar, save: Save) -> dict[str, float]:
-        p.stats.update(batch)
-        # advantages, then epochs of minibatches (a warm-up batch, driven by the scripted
-        # driver: cloning instead, on the aggregated demonstrations)
+        p.stats.update(batch)  # the printed reward
+        # advantages (of the shaped reward, loss.progress_shaping), then epochs of minibatches
+        # (a warm-up batch, driven by the scripted driver: cloning instead, on the aggregated
+        # demonstrations)
         t0 = time.perf_counter()
-        with torch.no_grad():
-            self.gae(batch)
+        advantages(batch, self.gae, gamma=self.gamma, shaping=self.shaping)
         demos, loss = self.replay, self.loss
         if demos is not None:
             demos.extend(batch.reshape(-1))
