@@ -5,7 +5,8 @@ step; scenarios fill hooks. Reward terms are named and weighted by config keys o
 name (paper Eq. 1)::
 
     r = Σ_k  weight[k] · term[k]
-    term = {goal: [goal], collision: [collision], idle: [ego stopped], gap: r_gap}
+    term = {goal: [goal], collision: [collision], idle: [ego stopped], gap: r_gap,
+            speed: v_ego, timeout: [time limit], ttc: TTC − 5 s}
 
 *Idle-term sign convention.* The paper writes ``ω · r_idle`` with ``r_idle = −1`` and
 ``ω = −1`` (TD3) or ``−0.2`` (PPO), which would *reward* stopping. We read ``r_idle`` as an
