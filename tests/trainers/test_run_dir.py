@@ -15,7 +15,7 @@ import pytest
 import torch
 import yaml
 
-from aegis.config import DEFAULTS, PRE_KEY_VALUES, load_config
+from aegis.config import DEFAULTS, PRE_KEY_VALUES, flat_defaults, load_config
 from aegis.trainers.common import (
     CheckpointClock,
     RunDirError,
@@ -105,23 +105,13 @@ def test_resume_takes_a_new_budget_and_refuses_another_run(tmp_path):
         resumed_config("td3", run, [])
 
 
-def _flat(cfg: dict, prefix: str = "") -> list[str]:
-    out = []
-    for k, v in cfg.items():
-        if isinstance(v, dict) and v and k != "scenario_config":
-            out += _flat(v, f"{prefix}{k}.")
-        else:
-            out.append(prefix + k)
-    return out
-
-
 def test_every_key_added_since_the_recipes_says_what_a_run_before_it_did():
     """Today's config keys are those of the recipes' first commit (frozen in
     tests/data/config_keys_at_recipes.json) plus PRE_KEY_VALUES: a new key must say what a
     run made before it did, or its runs would be refused as truncated when resumed."""
     frozen = json.loads(KEYS_AT_RECIPES.read_text())
-    for algo, defaults in DEFAULTS.items():
-        added = sorted(set(_flat(defaults)) - set(frozen[algo]))
+    for algo in DEFAULTS:
+        added = sorted(set(flat_defaults(algo)) - set(frozen[algo]))
         assert added == sorted(PRE_KEY_VALUES[algo]), algo
 
 
