@@ -191,7 +191,15 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
         "progress_shaping": 0.0,
     },
 }
-PPO_DEFAULTS["env"] = {**PPO_DEFAULTS["env"], "scenario": "dos1", "case": "train"}
+# timing_curriculum [start, frames]: DOS only — the hidden actor's timing (aegis.envs.scenarios.
+# dos_common) is scaled by start at frame 0, rising linearly to 1 (the scenario's own) at
+# `frames` collected frames; every evaluation drives the scenario's own timing. None = off
+PPO_DEFAULTS["env"] = {
+    **PPO_DEFAULTS["env"],
+    "scenario": "dos1",
+    "case": "train",
+    "timing_curriculum": None,
+}
 # PPO trunk: trunk_features > 0 = Linear → LayerNorm → tanh after the encoder (0 = the raw
 # encoder output); speed_input appends the ego speed to the features (PPOTrunk); max_scale
 # bounds the policy's pre-tanh std (None = unbounded; PPOPolicyHead); state_scale: false =
@@ -227,6 +235,7 @@ PRE_KEY_VALUES: dict[str, dict[str, Any]] = {
     },
     "ppo": {
         "env.towns": None,
+        "env.timing_curriculum": None,  # the scenario's own timing throughout
         "collector.workers": 1,
         "network.loc_offset": 0.0,  # no offset on the policy's mean
         "loss.progress_shaping": 0.0,  # the printed reward
@@ -419,6 +428,29 @@ def training_towns(cfg: dict[str, Any]) -> list[str | int]:
     return towns
 
 
+def validate_timing_curriculum(cfg: dict[str, Any]) -> None:
+    """``env.timing_curriculum`` is None or [start in (0, 1], frames > 0], on a DOS scenario
+    collected in-process (the trainer sets the scale on its own env)."""
+    cur = cfg["env"].get("timing_curriculum")
+    if cur is None:
+        return
+    if not isinstance(cur, list | tuple) or len(cur) != 2 or not 0.0 < cur[0] <= 1.0 or cur[1] <= 0:
+        raise ValueError(
+            f"env.timing_curriculum must be [start in (0, 1], frames > 0] or null, got {cur!r}"
+        )
+    if SCENARIOS[cfg["env"]["scenario"]].n_cases == 0:
+        dos = sorted(k for k, v in SCENARIOS.items() if v.n_cases > 0)
+        raise ValueError(
+            f"env.timing_curriculum times a DOS scenario's hidden actor ({dos}), "
+            f"got scenario {cfg['env']['scenario']!r}"
+        )
+    if cfg["collector"]["workers"] != 1:
+        raise ValueError(
+            "env.timing_curriculum needs collector.workers: 1 (the trainer scales its own "
+            f"env's timing), got {cfg['collector']['workers']!r}"
+        )
+
+
 def validate(cfg: dict[str, Any]) -> None:
     if cfg["method"] not in METHODS:
         raise ValueError(f"unknown method {cfg['method']!r}; valid: {list(METHODS)}")
@@ -436,6 +468,7 @@ def validate(cfg: dict[str, Any]) -> None:
     sched = cfg["network"].get("scale_schedule")
     if sched is not None and (len(sched) != 2 or not all(v > 0 for v in sched)):
         raise ValueError(f"network.scale_schedule must be [start, end] > 0, got {sched!r}")
+    validate_timing_curriculum(cfg)
     if cfg["algo"] == "ppo" and cfg["collector"]["init_random_frames"] > 0:
         c, fpb = cfg["collector"], cfg["collector"]["frames_per_batch"]
         if c["warmup"] != "expert":

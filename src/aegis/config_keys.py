@@ -26,6 +26,9 @@ MEANINGS: dict[str, str] = {
     "env.action_repeat": "SUMO steps (0.1 s each) per policy decision",
     "env.scenario_config": "overrides of the scenario's own config (its reward weights, "
     "traffic, ego limits; docs/scenarios.md), replaced as a whole",
+    "env.timing_curriculum": "PPO, DOS: [start, frames] = the hidden actor's timing scaled by "
+    "start (< 1: it crosses before the ego arrives) at frame 0, linearly to the scenario's own "
+    "at frames collected frames; evaluations drive the scenario's own; None = off",
     "env.teacher": "who labels expert_action (imitation recipe): scripted (privileged) | seen "
     "(DOS: counting only what the cameras showed) | pixels (DOS: the pixel driver)",
     "network.channels": "output channels of the encoder's two convolutions",

@@ -261,6 +261,24 @@ def test_holding_the_speed_never_passes_a_train_case(core_factory, name):
         assert goals == 0, (action, goals)
 
 
+@pytest.mark.parametrize("name", ["dos1", "dos2", "dos3", "dos4"])
+def test_an_early_hidden_actor_lets_a_blind_driver_pass(core_factory, name):
+    """The timing curriculum's lever (``timing_scale``): at half the case's timing the hidden
+    actor crosses before a blind constant driver arrives, and it reaches the goal of every
+    train case; at the case's own timing it crashes in every one. Out-of-range scales raise."""
+    core = core_factory(name, town="train", case=0, action_repeat=4)
+    runs = [(c, 0) for c in range(5)]
+    core.scenario.timing_scale = 0.5
+    goals, crashes, _ = _outcomes(core, lambda c: 0.3, runs)
+    assert goals == 5 and crashes == 0, (goals, crashes)
+    core.scenario.timing_scale = 1.0
+    goals, crashes, _ = _outcomes(core, lambda c: 0.3, runs)
+    assert goals == 0 and crashes == 5, (goals, crashes)
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="timing_scale"):
+            core.scenario.timing_scale = bad
+
+
 @pytest.mark.parametrize("name", ["car_following", "left_turn"])
 def test_rewards_rank_the_scripted_driver_first_and_waiting_above_crashing(core_factory, name):
     """Item 2: the scripted driver's mean return beats every constant action and stopping

@@ -8,9 +8,11 @@ Same run directory, logging, checkpoint and ``--resume`` behaviour as the TD3 tr
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import logging
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import torch
@@ -150,6 +152,7 @@ class PPO(Algorithm):
         self.frames_per_batch = cfg["collector"]["frames_per_batch"]
         self.total_frames = cfg["total_frames"]
         self.scale_schedule = cfg["network"]["scale_schedule"]
+        self.curriculum = cfg["env"]["timing_curriculum"]
         self.demo_replay = cfg["loss"]["demo_replay"]
         self.gamma, self.shaping = cfg["loss"]["gamma"], cfg["loss"]["progress_shaping"]
         self.head = next(m for m in self.actor.modules() if isinstance(m, PPOPolicyHead))
@@ -167,6 +170,7 @@ class PPO(Algorithm):
         if self.warm is not None:
             self.warm.step(frames)
         self.apply_scale_schedule(frames)
+        self.apply_curriculum(frames)
         if self.demo_replay > 0:
             self.replay = make_demo_buffer(self.cfg)
             if ck is not None and "replay_dir" in ck:
@@ -180,6 +184,31 @@ class PPO(Algorithm):
         if self.scale_schedule is not None:
             start, end = self.scale_schedule
             self.head.set_scale(start + (end - start) * min(1.0, frames / self.total_frames))
+
+    def curriculum_scale(self, frames: int) -> float:
+        """The hidden actor's timing scale for a batch collected after ``frames`` frames
+        (``env.timing_curriculum`` [start, F]: start at 0, linear to 1 at F; 1 when off)."""
+        if self.curriculum is None:
+            return 1.0
+        start, span = self.curriculum
+        return start + (1.0 - start) * min(1.0, frames / span)
+
+    def apply_curriculum(self, frames: int) -> None:
+        if self.curriculum is not None:
+            self.env.base_env.scenario.timing_scale = self.curriculum_scale(frames)
+
+    @contextlib.contextmanager
+    def evaluation(self) -> Iterator[None]:
+        """Evaluations drive the scenario's own timing; collection goes on where it was."""
+        if self.curriculum is None:
+            yield
+            return
+        scenario = self.env.base_env.scenario
+        kept, scenario.timing_scale = scenario.timing_scale, 1.0
+        try:
+            yield
+        finally:
+            scenario.timing_scale = kept
 
     def make_collector(self, remaining: int, frames: int) -> Collector:
         # worker processes are seeded from the seed and the frame they start at (their
@@ -244,6 +273,7 @@ class PPO(Algorithm):
 
     def after_batch(self, frames: int) -> None:
         self.apply_scale_schedule(frames)  # the next batch's std
+        self.apply_curriculum(frames)  # … and the hidden actor's timing
 
     def before_final(self, collector) -> None:
         if self.cenv is not self.env:

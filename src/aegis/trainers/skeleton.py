@@ -8,6 +8,7 @@ evaluations and the checkpoints take plain arguments.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -100,6 +101,11 @@ class Algorithm(ABC):
         """Algorithm-specific metrics after a batch's update."""
         return {}
 
+    def evaluation(self) -> contextlib.AbstractContextManager[None]:
+        """Around every evaluation on :attr:`env` (what a training-only setting of the env
+        must undo while it runs); nothing by default."""
+        return contextlib.nullcontext()
+
     def after_batch(self, frames: int) -> None:
         """The batch is done (logged, checkpointed); the next one starts at ``frames``."""
 
@@ -167,10 +173,9 @@ def train(
         log.info("resume: %d frames done; running the final evaluation again", p.frames)
         loggers = loggers_at(p.frames, again=True)
         try:
-            return {
-                "run_dir": str(run),
-                **final_summary(algo.env, algo.actor, loggers, p, **closing),
-            }
+            with algo.evaluation():
+                summary = final_summary(algo.env, algo.actor, loggers, p, **closing)
+            return {"run_dir": str(run), **summary}
         finally:
             loggers.close()
             if not algo.env.is_closed:
@@ -207,7 +212,8 @@ def train(
             # --- evaluate (train town, own episodes; the last batch's is the final one)
             # and checkpoint (every batch, or on a frame and a wall-clock cadence)
             if p.eval_due() and p.frames < cfg["total_frames"]:
-                metrics.update(p.evaluate(algo.env, algo.actor, algo.att, collector, bar=bar))
+                with algo.evaluation():
+                    metrics.update(p.evaluate(algo.env, algo.actor, algo.att, collector, bar=bar))
             loggers.log(metrics, step=p.frames)
             if algo.checkpoint_every_batch or clock.due(p.frames):
                 save()
@@ -217,7 +223,8 @@ def train(
         if p.saved_at != p.frames:
             save()
         algo.before_final(collector)
-        summary = final_summary(algo.env, algo.actor, loggers, p, bar=bar, **closing)
+        with algo.evaluation():
+            summary = final_summary(algo.env, algo.actor, loggers, p, bar=bar, **closing)
     finally:
         bar.close()
         shut_down(collector)

@@ -77,6 +77,7 @@ class DOSScenario(Scenario):
                 raise ValueError(f"case must be an int in [0, 25), 'train' or 'eval', got {case!r}")
             self.case = None
         self.cases = self.case_table()
+        self._timing_scale = 1.0
 
     @classmethod
     def default_config(cls) -> dict[str, Any]:
@@ -95,6 +96,19 @@ class DOSScenario(Scenario):
         }
         cfg["reward"]["idle"] = -0.2
         return cfg
+
+    @property
+    def timing_scale(self) -> float:
+        """The hidden actor's ``timing`` of every case is multiplied by this at each reset
+        (a training curriculum, ``env.timing_curriculum``): < 1 makes it cross before the
+        ego arrives; 1 = the case table's own."""
+        return self._timing_scale
+
+    @timing_scale.setter
+    def timing_scale(self, value: float) -> None:
+        if not 0.0 < value <= 1.0:
+            raise ValueError(f"timing_scale must be in (0, 1], got {value!r}")
+        self._timing_scale = float(value)
 
     # ---------------------------------------------------------------- cases
     def case_table(self) -> list[dict[str, float]]:
@@ -140,6 +154,7 @@ class DOSScenario(Scenario):
         idx = self.case if self.case is not None else int(rng.choice(self.split_cases()))
         self.active_case = idx
         self.params = dict(self.cases[idx])
+        self.params["timing"] *= self.timing_scale
         start = self._sm_len - self.params["ego_start"]
         sim.add_vehicle(
             "ego",
