@@ -127,6 +127,12 @@ def clone_demonstrations(loss, demos, *, updates: int, lr: float, batch_size: in
     return float(mse.detach())
 
 
+def linear_ramp(start: float, end: float, frames: int, span: int) -> float:
+    """``start`` at 0 collected frames, linear to ``end`` at ``span`` frames, ``end`` past it
+    (the std schedule and the timing curriculum)."""
+    return start + (end - start) * min(1.0, frames / span)
+
+
 class PPO(Algorithm):
     """PPO (clipped, GAE; a shared policy / value trunk) in the training skeleton: a batch of
     ``frames_per_batch`` decisions, then ``epochs`` passes of minibatches; a scripted
@@ -183,7 +189,7 @@ class PPO(Algorithm):
         nothing when the std is learned."""
         if self.scale_schedule is not None:
             start, end = self.scale_schedule
-            self.head.set_scale(start + (end - start) * min(1.0, frames / self.total_frames))
+            self.head.set_scale(linear_ramp(start, end, frames, self.total_frames))
 
     def curriculum_scale(self, frames: int) -> float:
         """The hidden actor's timing scale for a batch collected after ``frames`` frames
@@ -191,7 +197,7 @@ class PPO(Algorithm):
         if self.curriculum is None:
             return 1.0
         start, span = self.curriculum
-        return start + (1.0 - start) * min(1.0, frames / span)
+        return linear_ramp(start, 1.0, frames, span)
 
     def apply_curriculum(self, frames: int) -> None:
         if self.curriculum is not None:
