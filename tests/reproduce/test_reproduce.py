@@ -287,8 +287,9 @@ def test_speedup_is_vanillas_episodes_to_its_best_over_aegis_episodes_to_it(tmp_
 
 def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
     """Every run of the generalisation curve names its towns and, in the left turn, the
-    authors' time-out penalty, the progress shaping and the OU exploration with its noise
-    warm-up; the command the grid runs resolves to a valid config."""
+    authors' time-out penalty with the printed idle term and γ 0.95, the progress shaping and
+    the OU exploration with its noise warm-up; the command the grid runs resolves to a valid
+    config."""
     from aegis.config import validate
     from aegis.envs.town_draw import parse_towns
     from aegis.reproduce.budget import town_runs
@@ -312,6 +313,7 @@ def test_generalisation_runs_resolve_with_the_time_out_term(tmp_path):
         assert cfg["exploration"]["process"] == "ou"
         assert cfg["exploration"]["space"] == "acceleration"  # the shipped YAML's, kept
         assert cfg["collector"]["warmup"] == "noise"
+        assert cfg["loss"]["gamma"] == 0.95  # as measured, not the shipped YAML's 0.99
         assert parse_towns(cfg["env"]["towns"]) == towns
     four, sixteen = (town_runs(ctx, "left_turn", "aegis", n)[0] for n in (4, 16))
     assert four.name != sixteen.name

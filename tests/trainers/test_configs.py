@@ -190,6 +190,8 @@ def test_sweep_runs_resolve_like_the_cli(path: Path):
             swept_keys = {a[2:].split("=", 1)[0] for a in args}
             if swept["method"] == "vanilla":
                 swept_keys.add("loss.alpha")  # vanilla is α = 0 by definition
+            if swept["method"] == "bc" and swept["algo"] == "td3":
+                swept_keys.add("collector.warmup")  # bc is its scripted warm-up, cloned
             for key, value in _leaves(yaml.safe_load(yml.read_text())):
                 if key not in swept_keys:
                     node = swept

@@ -175,7 +175,7 @@ def towns_override(n: int) -> str:
 
 
 #: per scenario, what the generalisation runs add to the shipped recipe. Left turn: the
-#: authors' −100 on a time-out (a named reward term, weight 0 in the shipped YAML),
+#: authors' −100 on a time-out with the printed idle term and γ 0.95,
 #: potential-based progress shaping of 0.2 per metre (``loss.progress_shaping``; the printed
 #: return is unchanged) and Ornstein–Uhlenbeck exploration on the commanded acceleration
 #: with a warm-up of that noise (``exploration.process: ou``, ``collector.warmup: noise``).
@@ -191,6 +191,9 @@ GEN_OVERRIDES: dict[str, tuple[str, ...]] = {
         "loss.progress_shaping=0.2",
         "exploration.process=ou",
         "collector.warmup=noise",
+        # the shipped YAML's γ 0.99 comes with its idle weight 0, which the scenario_config
+        # above replaces: the curve keeps the γ and idle term it was measured with
+        "loss.gamma=0.95",
     ),
 }
 
