@@ -193,12 +193,15 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
 }
 # timing_curriculum [start, frames]: DOS only — the hidden actor's timing (aegis.envs.scenarios.
 # dos_common) is scaled by start at frame 0, rising linearly to 1 (the scenario's own) at
-# `frames` collected frames; every evaluation drives the scenario's own timing. None = off
+# `frames` collected frames; every evaluation drives the scenario's own timing. None = off.
+# timing_draw [lo, hi]: DOS only — each training reset draws that scale uniformly from
+# [lo, hi] instead (a mix of early and on-time hidden actors in every batch). None = off
 PPO_DEFAULTS["env"] = {
     **PPO_DEFAULTS["env"],
     "scenario": "dos1",
     "case": "train",
     "timing_curriculum": None,
+    "timing_draw": None,
 }
 # PPO trunk: trunk_features > 0 = Linear → LayerNorm → tanh after the encoder (0 = the raw
 # encoder output); speed_input appends the ego speed to the features (PPOTrunk); max_scale
@@ -236,6 +239,7 @@ PRE_KEY_VALUES: dict[str, dict[str, Any]] = {
     "ppo": {
         "env.towns": None,
         "env.timing_curriculum": None,  # the scenario's own timing throughout
+        "env.timing_draw": None,  # no drawn timing
         "collector.workers": 1,
         "network.loc_offset": 0.0,  # no offset on the policy's mean
         "loss.progress_shaping": 0.0,  # the printed reward
@@ -429,24 +433,39 @@ def training_towns(cfg: dict[str, Any]) -> list[str | int]:
 
 
 def validate_timing_curriculum(cfg: dict[str, Any]) -> None:
-    """``env.timing_curriculum`` is None or [start in (0, 1], frames > 0], on a DOS scenario
-    collected in-process (the trainer sets the scale on its own env)."""
-    cur = cfg["env"].get("timing_curriculum")
-    if cur is None:
+    """``env.timing_curriculum`` is None or [start in (0, 1], frames > 0] and
+    ``env.timing_draw`` None or [lo, hi] with 0 < lo <= hi <= 1; either (not both) on a DOS
+    scenario collected in-process (the trainer sets the scale on its own env)."""
+    cur, draw = cfg["env"].get("timing_curriculum"), cfg["env"].get("timing_draw")
+    if cur is None and draw is None:
         return
-    if not isinstance(cur, list | tuple) or len(cur) != 2 or not 0.0 < cur[0] <= 1.0 or cur[1] <= 0:
+    if cur is not None and (
+        not isinstance(cur, list | tuple) or len(cur) != 2 or not 0.0 < cur[0] <= 1.0 or cur[1] <= 0
+    ):
         raise ValueError(
             f"env.timing_curriculum must be [start in (0, 1], frames > 0] or null, got {cur!r}"
+        )
+    if draw is not None and (
+        not isinstance(draw, list | tuple) or len(draw) != 2 or not 0.0 < draw[0] <= draw[1] <= 1.0
+    ):
+        raise ValueError(
+            f"env.timing_draw must be [lo, hi] with 0 < lo <= hi <= 1, or null, got {draw!r}"
+        )
+    key = "env.timing_curriculum" if cur is not None else "env.timing_draw"
+    if cur is not None and draw is not None:
+        raise ValueError(
+            f"env.timing_curriculum and env.timing_draw both set the hidden actor's timing; "
+            f"set one, got {cur!r} and {draw!r}"
         )
     if SCENARIOS[cfg["env"]["scenario"]].n_cases == 0:
         dos = sorted(k for k, v in SCENARIOS.items() if v.n_cases > 0)
         raise ValueError(
-            f"env.timing_curriculum times a DOS scenario's hidden actor ({dos}), "
+            f"{key} times a DOS scenario's hidden actor ({dos}), "
             f"got scenario {cfg['env']['scenario']!r}"
         )
     if cfg["collector"]["workers"] != 1:
         raise ValueError(
-            "env.timing_curriculum needs collector.workers: 1 (the trainer scales its own "
+            f"{key} needs collector.workers: 1 (the trainer scales its own "
             f"env's timing), got {cfg['collector']['workers']!r}"
         )
 

@@ -29,6 +29,9 @@ MEANINGS: dict[str, str] = {
     "env.timing_curriculum": "PPO, DOS: [start, frames] = the hidden actor's timing scaled by "
     "start (< 1: it crosses before the ego arrives) at frame 0, linearly to the scenario's own "
     "at frames collected frames; evaluations drive the scenario's own; None = off",
+    "env.timing_draw": "PPO, DOS: [lo, hi] = each training reset scales the hidden actor's "
+    "timing by a draw from U(lo, hi) (early and on-time actors in every batch); evaluations "
+    "drive the scenario's own; None = off; not with env.timing_curriculum",
     "env.teacher": "who labels expert_action (imitation recipe): scripted (privileged) | seen "
     "(DOS: counting only what the cameras showed) | pixels (DOS: the pixel driver)",
     "network.channels": "output channels of the encoder's two convolutions",

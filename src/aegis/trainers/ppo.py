@@ -159,6 +159,7 @@ class PPO(Algorithm):
         self.total_frames = cfg["total_frames"]
         self.scale_schedule = cfg["network"]["scale_schedule"]
         self.curriculum = cfg["env"]["timing_curriculum"]
+        self.timing_draw = cfg["env"]["timing_draw"]
         self.demo_replay = cfg["loss"]["demo_replay"]
         self.gamma, self.shaping = cfg["loss"]["gamma"], cfg["loss"]["progress_shaping"]
         self.head = next(m for m in self.actor.modules() if isinstance(m, PPOPolicyHead))
@@ -202,19 +203,22 @@ class PPO(Algorithm):
     def apply_curriculum(self, frames: int) -> None:
         if self.curriculum is not None:
             self.env.base_env.scenario.timing_scale = self.curriculum_scale(frames)
+        if self.timing_draw is not None:
+            self.env.base_env.scenario.timing_range = tuple(self.timing_draw)
 
     @contextlib.contextmanager
     def evaluation(self) -> Iterator[None]:
         """Evaluations drive the scenario's own timing; collection goes on where it was."""
-        if self.curriculum is None:
+        if self.curriculum is None and self.timing_draw is None:
             yield
             return
         scenario = self.env.base_env.scenario
-        kept, scenario.timing_scale = scenario.timing_scale, 1.0
+        kept = scenario.timing_scale, scenario.timing_range
+        scenario.timing_scale, scenario.timing_range = 1.0, None
         try:
             yield
         finally:
-            scenario.timing_scale = kept
+            scenario.timing_scale, scenario.timing_range = kept
 
     def make_collector(self, remaining: int, frames: int) -> Collector:
         # worker processes are seeded from the seed and the frame they start at (their

@@ -78,6 +78,8 @@ class DOSScenario(Scenario):
             self.case = None
         self.cases = self.case_table()
         self._timing_scale = 1.0
+        self._timing_range: tuple[float, float] | None = None
+        self.drawn_timing_scale = 1.0
 
     @classmethod
     def default_config(cls) -> dict[str, Any]:
@@ -109,6 +111,23 @@ class DOSScenario(Scenario):
         if not 0.0 < value <= 1.0:
             raise ValueError(f"timing_scale must be in (0, 1], got {value!r}")
         self._timing_scale = float(value)
+
+    @property
+    def timing_range(self) -> tuple[float, float] | None:
+        """None, or (lo, hi): each reset draws the timing scale uniformly from [lo, hi] with
+        the episode's generator (``env.timing_draw``), in place of :attr:`timing_scale`."""
+        return self._timing_range
+
+    @timing_range.setter
+    def timing_range(self, value: tuple[float, float] | None) -> None:
+        if value is not None:
+            lo, hi = (float(v) for v in value)
+            if not 0.0 < lo <= hi <= 1.0:
+                raise ValueError(
+                    f"timing_range must be (lo, hi) with 0 < lo <= hi <= 1, got {value!r}"
+                )
+            value = (lo, hi)
+        self._timing_range = value
 
     # ---------------------------------------------------------------- cases
     def case_table(self) -> list[dict[str, float]]:
@@ -154,7 +173,11 @@ class DOSScenario(Scenario):
         idx = self.case if self.case is not None else int(rng.choice(self.split_cases()))
         self.active_case = idx
         self.params = dict(self.cases[idx])
-        self.params["timing"] *= self.timing_scale
+        scale = self.timing_scale
+        if self.timing_range is not None:
+            scale = float(rng.uniform(*self.timing_range))
+        self.drawn_timing_scale = scale
+        self.params["timing"] *= scale
         start = self._sm_len - self.params["ego_start"]
         sim.add_vehicle(
             "ego",
