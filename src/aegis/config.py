@@ -451,12 +451,12 @@ def validate_timing_curriculum(cfg: dict[str, Any]) -> None:
         raise ValueError(
             f"env.timing_draw must be [lo, hi] with 0 < lo <= hi <= 1, or null, got {draw!r}"
         )
-    key = "env.timing_curriculum" if cur is not None else "env.timing_draw"
     if cur is not None and draw is not None:
         raise ValueError(
             f"env.timing_curriculum and env.timing_draw both set the hidden actor's timing; "
             f"set one, got {cur!r} and {draw!r}"
         )
+    key = "env.timing_curriculum" if cur is not None else "env.timing_draw"
     if SCENARIOS[cfg["env"]["scenario"]].n_cases == 0:
         dos = sorted(k for k, v in SCENARIOS.items() if v.n_cases > 0)
         raise ValueError(

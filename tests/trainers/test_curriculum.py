@@ -14,6 +14,11 @@ def _cfg(*overrides: tuple[str, str]) -> dict:
     return load_config("ppo", scenario="dos1", overrides=[*overrides, ("network.hidden", "32")])
 
 
+def _scale(scenario) -> float:
+    """The timing scale of the episode just reset: its timing over its case's own."""
+    return scenario.params["timing"] / scenario.cases[scenario.active_case]["timing"]
+
+
 def test_the_curriculum_rises_linearly_and_evaluations_use_the_own_timing(tmp_path):
     algo = PPO(_cfg(("env.timing_curriculum", "[0.5, 1000]")))
     scenario = algo.env.base_env.scenario
@@ -58,18 +63,16 @@ def test_the_draw_varies_per_reset_within_its_range_and_evaluations_use_the_own_
         drawn = []
         for _ in range(6):
             algo.env.reset()
-            own = scenario.cases[scenario.active_case]["timing"]
-            drawn.append(scenario.drawn_timing_scale)
-            assert scenario.params["timing"] == pytest.approx(drawn[-1] * own)
+            drawn.append(_scale(scenario))
         assert all(0.5 <= d <= 0.9 for d in drawn) and len(set(drawn)) == 6, drawn
         with algo.evaluation():
             algo.env.reset()
             own = scenario.cases[scenario.active_case]["timing"]
-            assert scenario.params["timing"] == own and scenario.drawn_timing_scale == 1.0
+            assert scenario.params["timing"] == own
         algo.after_batch(500)  # the draw is not a ramp: the range stays
         assert scenario.timing_range == (0.5, 0.9)
         algo.env.reset()
-        assert 0.5 <= scenario.drawn_timing_scale <= 0.9
+        assert 0.5 <= _scale(scenario) <= 0.9
     finally:
         algo.env.close()
 
@@ -85,7 +88,7 @@ def test_the_draw_is_the_seeds():
             draws = []
             for _ in range(3):
                 algo.env.reset()
-                draws.append(algo.env.base_env.scenario.drawn_timing_scale)
+                draws.append(_scale(algo.env.base_env.scenario))
             seen.append(draws)
         finally:
             algo.env.close()

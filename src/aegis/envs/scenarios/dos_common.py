@@ -79,7 +79,6 @@ class DOSScenario(Scenario):
         self.cases = self.case_table()
         self._timing_scale = 1.0
         self._timing_range: tuple[float, float] | None = None
-        self.drawn_timing_scale = 1.0
 
     @classmethod
     def default_config(cls) -> dict[str, Any]:
@@ -176,7 +175,6 @@ class DOSScenario(Scenario):
         scale = self.timing_scale
         if self.timing_range is not None:
             scale = float(rng.uniform(*self.timing_range))
-        self.drawn_timing_scale = scale
         self.params["timing"] *= scale
         start = self._sm_len - self.params["ego_start"]
         sim.add_vehicle(
