@@ -21,6 +21,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from aegis.build import make_env
+from aegis.envs.scenarios import scenario_class
 from aegis.eval.rollouts import episode_metrics, episode_steps
 from aegis.eval.run import load_actor
 
@@ -36,7 +37,7 @@ def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     torch.set_num_threads(1)
     cfg, actor, meta = load_actor(args.run_dir)
-    if cfg["algo"] != "ppo" or not cfg["env"]["scenario"].startswith("dos"):
+    if cfg["algo"] != "ppo" or scenario_class(cfg["env"]["scenario"]).n_cases == 0:
         raise ValueError(
             f"needs a PPO run on a DOS scenario, got {cfg['algo']!r} on {cfg['env']['scenario']!r}"
         )
