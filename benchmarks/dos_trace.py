@@ -22,7 +22,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from aegis.build import make_env
 from aegis.envs.scenarios import scenario_class
-from aegis.eval.rollouts import episode_metrics, episode_steps
+from aegis.eval.rollouts import EVAL_SEED_OFFSET, episode_metrics, episode_steps
 from aegis.eval.run import load_actor
 
 log = logging.getLogger("dos_trace")
@@ -43,7 +43,7 @@ def main() -> None:
         )
     log.info("kept actor: %s", meta)
     env = make_env(cfg, town="train", attention=False)
-    env.set_seed(int(cfg["seed"]) + 20_000)  # the trainer's train-town evaluation seed
+    env.set_seed(int(cfg["seed"]) + EVAL_SEED_OFFSET["train"])  # as a train-town evaluation
     base = env.base_env
     scenario = base.scenario
     scenario.timing_scale = args.timing_scale

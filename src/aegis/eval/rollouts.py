@@ -37,6 +37,11 @@ DRIVING = ("success", "collision", "timeout", "return", "travelled", "ttc", "ste
 SIMILARITY = ("cc", "kl", "sim", "nss")
 
 
+#: an evaluation env's seed is the run's seed plus this, per town (no evaluation replays a
+#: training episode's seed)
+EVAL_SEED_OFFSET = {"test": 10_000, "train": 20_000, "unseen": 30_000}
+
+
 def episode_steps(env) -> int:
     """Decisions an evaluation rollout may take: the scenario's time limit, and a margin."""
     return env.base_env.scenario.config["time_limit"] + 5
@@ -150,7 +155,7 @@ def rollouts(
         attention=attention,
     )
     if seed is None:
-        seed = int(cfg["seed"]) + {"test": 10_000, "train": 20_000, "unseen": 30_000}[town]
+        seed = int(cfg["seed"]) + EVAL_SEED_OFFSET[town]
     try:
         if corruption:  # before frame stacking: each new frame is corrupted once
             env.insert_transform(0, MaskCorruption(level=corruption, seed=seed))
