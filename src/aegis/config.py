@@ -162,8 +162,17 @@ PPO_DEFAULTS: dict[str, Any] = copy.deepcopy(_COMMON) | {
     },
     "bc": {"updates": 500, "lr": 1e-3, "batch_size": 64},
     # target_kl: stop a batch's updates once a minibatch's approximate KL from the collecting
-    # policy exceeds 1.5 × target_kl (Stable-Baselines3); None = every epoch
-    "optim": {"lr": 3e-4, "epochs": 10, "minibatch": 64, "max_grad_norm": 0.5, "target_kl": None},
+    # policy exceeds 1.5 × target_kl (Stable-Baselines3); None = every epoch. lr_end: the
+    # learning rate at total_frames, linear from lr in the collected frames (CleanRL's
+    # anneal_lr with lr_end 0); None = constant
+    "optim": {
+        "lr": 3e-4,
+        "lr_end": None,
+        "epochs": 10,
+        "minibatch": 64,
+        "max_grad_norm": 0.5,
+        "target_kl": None,
+    },
     "loss": {
         "alpha": 0.05,
         "beta": 0.0,
@@ -515,6 +524,9 @@ def validate(cfg: dict[str, Any]) -> None:
     kl = cfg["optim"].get("target_kl")
     if kl is not None and not kl > 0:
         raise ValueError(f"optim.target_kl must be > 0 or None, got {kl!r}")
+    lr_end = cfg["optim"].get("lr_end")
+    if lr_end is not None and not 0 <= lr_end <= cfg["optim"]["lr"]:
+        raise ValueError(f"optim.lr_end must be in [0, optim.lr] or None, got {lr_end!r}")
     if cfg["method"] == "vanilla":
         cfg["loss"]["alpha"] = 0.0
     _check_recipe(cfg)

@@ -82,6 +82,8 @@ MEANINGS: dict[str, str] = {
     "optim.utd_ratio": "TD3: updates per collected decision (0.5 = one every 2 decisions)",
     "optim.tau": "TD3: Polyak rate of the target networks",
     "optim.lr": "PPO: Adam learning rate",
+    "optim.lr_end": "PPO: learning rate at total_frames, linear from optim.lr in the collected "
+    "frames (CleanRL's anneal_lr with 0); None = constant",
     "optim.epochs": "PPO: passes over each collected batch",
     "optim.minibatch": "PPO: samples per minibatch",
     "optim.max_grad_norm": "PPO: gradient-norm clip",

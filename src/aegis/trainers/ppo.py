@@ -152,6 +152,7 @@ class PPO(Algorithm):
         self.gae = make_gae(cfg, critic)
         o = cfg["optim"]
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=o["lr"])
+        self.lr, self.lr_end = o["lr"], o["lr_end"]
         self.epochs, self.minibatch = o["epochs"], o["minibatch"]
         self.max_grad_norm, self.target_kl = o["max_grad_norm"], o["target_kl"]
         self.bc = dict(cfg["bc"])
@@ -177,6 +178,7 @@ class PPO(Algorithm):
         if self.warm is not None:
             self.warm.step(frames)
         self.apply_scale_schedule(frames)
+        self.apply_lr_schedule(frames)
         self.apply_curriculum(frames)
         if self.demo_replay > 0:
             self.replay = make_demo_buffer(self.cfg)
@@ -191,6 +193,15 @@ class PPO(Algorithm):
         if self.scale_schedule is not None:
             start, end = self.scale_schedule
             self.head.set_scale(linear_ramp(start, end, frames, self.total_frames))
+
+    def apply_lr_schedule(self, frames: int) -> None:
+        """Set Adam's learning rate for the updates on a batch collected after ``frames``
+        frames (``optim.lr_end``: linear from ``optim.lr`` to it over ``total_frames``; a
+        restored optimiser's rate is overwritten); nothing when the rate is constant."""
+        if self.lr_end is not None:
+            lr = linear_ramp(self.lr, self.lr_end, frames, self.total_frames)
+            for group in self.opt.param_groups:
+                group["lr"] = lr
 
     def curriculum_scale(self, frames: int) -> float:
         """The hidden actor's timing scale for a batch collected after ``frames`` frames
@@ -276,6 +287,7 @@ class PPO(Algorithm):
         # the policy's spread (pre-tanh std): wide, the sampled driver that collects and the
         # deterministic one that is evaluated are different drivers
         metrics["train/policy_scale"] = float(batch["scale"].mean())
+        metrics["train/lr"] = self.opt.param_groups[0]["lr"]
         return metrics
 
     def batch_metrics(self, batch) -> dict[str, float]:
@@ -283,6 +295,7 @@ class PPO(Algorithm):
 
     def after_batch(self, frames: int) -> None:
         self.apply_scale_schedule(frames)  # the next batch's std
+        self.apply_lr_schedule(frames)  # … the learning rate of its updates
         self.apply_curriculum(frames)  # … and the hidden actor's timing
 
     def before_final(self, collector) -> None:
