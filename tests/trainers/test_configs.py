@@ -126,6 +126,8 @@ def test_overrides_are_typed_and_validated():
     with pytest.raises(ValueError, match="target_kl"):
         load_config("ppo", overrides=[("optim.target_kl", "0")])
     assert load_config("ppo", overrides=[("optim.target_kl", "0.02")])["optim"]["target_kl"] == 0.02
+    with pytest.raises(ValueError, match=r"optim.lr_end must be in \[0, optim.lr\].*0.01"):
+        load_config("ppo", overrides=[("optim.lr_end", "0.01")])
     with pytest.raises(ValueError, match=r"collector.workers must be an integer >= 1, got 0"):
         load_config("ppo", overrides=[("collector.workers", "0")])
     with pytest.raises(ValueError, match=r"is for the PPO trainer.*'td3'"):

@@ -164,3 +164,26 @@ def test_ppo_target_kl_stops_the_batch_at_the_first_minibatch_past_it():
     assert means == {"kl_approx": pytest.approx(0.025)}  # mean of 0.01 … 0.04
     # KL 0.01, 0.02, 0.03 step; 0.04 > 1.5 × 0.02 stops before its step
     assert updates(0.02) == (3, 4)
+
+
+def test_ppo_lr_schedule_is_linear_in_frames_and_overrides_a_restored_rate():
+    """``optim.lr_end``: the rate of a batch collected after ``frames`` frames is linear from
+    ``optim.lr`` to ``lr_end`` over ``total_frames`` and stays there past it; a checkpoint's
+    rate (Adam's param groups are restored with it) is overwritten at the next batch."""
+    from types import SimpleNamespace
+
+    from aegis.trainers.ppo import PPO
+
+    opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(2))], lr=3e-4)
+    algo = SimpleNamespace(lr=3e-4, lr_end=0.0, total_frames=1000, opt=opt)
+    rates = []
+    for frames in (0, 250, 1000, 2000):
+        PPO.apply_lr_schedule(algo, frames)
+        rates.append(opt.param_groups[0]["lr"])
+    assert rates == pytest.approx([3e-4, 2.25e-4, 0.0, 0.0])
+    opt.param_groups[0]["lr"] = 1.0  # as a restored optimiser from another budget
+    PPO.apply_lr_schedule(algo, 500)
+    assert opt.param_groups[0]["lr"] == pytest.approx(1.5e-4)
+    algo.lr_end = None  # constant: the optimiser's rate is left alone
+    PPO.apply_lr_schedule(algo, 900)
+    assert opt.param_groups[0]["lr"] == pytest.approx(1.5e-4)
