@@ -252,6 +252,7 @@ PRE_KEY_VALUES: dict[str, dict[str, Any]] = {
         "collector.workers": 1,
         "network.loc_offset": 0.0,  # no offset on the policy's mean
         "loss.progress_shaping": 0.0,  # the printed reward
+        "optim.lr_end": None,  # a constant learning rate
     },
 }
 #: the methods (paper Table 1 and baselines)
