@@ -1,6 +1,6 @@
-# PPO on DOS1, DOS2 and DOS4 (--scenario picks it; DOS3 has ppo_dos3.yaml), from the reward alone (recipe:
-# reward). Only what differs from the defaults (aegis.config: the paper's PPO, SB3 defaults
-# otherwise) is here; measured in docs/training.md "The reward-only recipe"
+# PPO on DOS1, DOS2 and DOS4 (--scenario picks it; DOS3 has ppo_dos3.yaml), from the reward
+# alone (recipe: reward). Only what differs from the defaults (aegis.config: the paper's PPO,
+# SB3 defaults otherwise) is here; measured in docs/training.md "The reward-only recipe"
 recipe: reward
 total_frames: 49152  # 24 batches of 2,048 decisions
 # a decision every 4 SUMO steps (0.4 s): the scripted driver
