@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 import torch
 
+from aegis.trainers.ppo import PPO
 from aegis.trainers.td3 import TD3Learner
 from tests.losses.test_guidance import CFG, _batch
 
@@ -170,10 +173,6 @@ def test_ppo_lr_schedule_is_linear_in_frames_and_overrides_a_restored_rate():
     """``optim.lr_end``: the rate of a batch collected after ``frames`` frames is linear from
     ``optim.lr`` to ``lr_end`` over ``total_frames`` and stays there past it; a checkpoint's
     rate (Adam's param groups are restored with it) is overwritten at the next batch."""
-    from types import SimpleNamespace
-
-    from aegis.trainers.ppo import PPO
-
     opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(2))], lr=3e-4)
     algo = SimpleNamespace(lr=3e-4, lr_end=0.0, total_frames=1000, opt=opt)
     rates = []

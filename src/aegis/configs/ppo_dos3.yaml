@@ -1,7 +1,7 @@
 # PPO on DOS3 (a blocker in the opposite lane hides a car from the left), from the reward alone
 # (recipe: reward). What differs from the defaults (aegis.config: the paper's PPO, SB3 defaults
-# otherwise): the DOS family's keys (ppo_dos.yaml) and three more, measured in docs/training.md
-# "The reward-only recipe" and RESULTS.md "PPO on DOS3"
+# otherwise): the DOS family's keys (ppo_dos.yaml), a longer run and three more, measured in
+# docs/training.md "The reward-only recipe" and RESULTS.md "PPO on DOS3"
 recipe: reward
 total_frames: 98304  # 48 batches of 2,048 decisions
 # a decision every 4 SUMO steps (0.4 s); each training reset draws the hidden car's timing

@@ -177,14 +177,20 @@ class PPO(Algorithm):
         self.warm = make_ppo_warmup(self.cfg)  # the scripted driver drives the first batches
         if self.warm is not None:
             self.warm.step(frames)
-        self.apply_scale_schedule(frames)
-        self.apply_lr_schedule(frames)
-        self.apply_curriculum(frames)
+        self.apply_schedules(frames)
         if self.demo_replay > 0:
             self.replay = make_demo_buffer(self.cfg)
             if ck is not None and "replay_dir" in ck:
                 where = f"the demonstrations {ck['replay_dir']!r}"
                 restored(where, self.replay.loads, run / ck["replay_dir"])
+
+    def apply_schedules(self, frames: int) -> None:
+        """Everything set per batch from the frames collected so far: the policy's std, the
+        learning rate of the batch's updates and the hidden actor's timing (at the start, a
+        resume included, and after every batch)."""
+        self.apply_scale_schedule(frames)
+        self.apply_lr_schedule(frames)
+        self.apply_curriculum(frames)
 
     def apply_scale_schedule(self, frames: int) -> None:
         """Set the policy's fixed std for a batch collected after ``frames`` frames
@@ -294,9 +300,7 @@ class PPO(Algorithm):
         return value_metrics(batch)
 
     def after_batch(self, frames: int) -> None:
-        self.apply_scale_schedule(frames)  # the next batch's std
-        self.apply_lr_schedule(frames)  # … the learning rate of its updates
-        self.apply_curriculum(frames)  # … and the hidden actor's timing
+        self.apply_schedules(frames)  # the next batch's std, learning rate, actor timing
 
     def before_final(self, collector) -> None:
         if self.cenv is not self.env:
