@@ -20,6 +20,15 @@ far enough away to stop, and a driver that reacts when the actor appears stops i
 actor that can no longer make the meeting (the ego came too fast for its top speed) stops
 and waits until the ego has passed: it never walks or drives into the side of an ego that is
 already across its path.
+
+**An ego that stops for it releases it.** A stopped ego has no predicted arrival, so an
+actor that has not committed would stand with it until the time limit. Instead, once the
+ego has stood (speed below :data:`STOPPED_SPEED`) with its front bumper between
+``release.gap`` and ``release.within`` metres before the conflict point for ``release.after``
+seconds (drawn per episode from that range), the actor commits and crosses at its case
+speed, as a pedestrian at the kerb or a car at the stop line goes when the car beside it
+waits. Farther away, standing releases nothing: waiting at the start and then driving
+blind still meets the actor.
 """
 
 from __future__ import annotations
@@ -45,6 +54,8 @@ EVAL_CASES = tuple(range(5, N_CASES))
 #: ego — ran ahead of it and crossed in front: holding the throttle at 0 reached the goal
 #: in 15–80 % of the cases of every DOS scenario.)
 COMMITTED_FLOOR = 0.5
+#: below this speed [m/s] the ego counts as standing (for the release, module docstring)
+STOPPED_SPEED = 0.1
 CaseSpec = int | Literal["train", "eval"]
 
 
@@ -76,6 +87,9 @@ class DOSScenario(Scenario):
             if case not in ("train", "eval"):
                 raise ValueError(f"case must be an int in [0, 25), 'train' or 'eval', got {case!r}")
             self.case = None
+        after = self.config["release"]["after"]
+        if after is not None and not (len(after) == 2 and 0.0 <= after[0] <= after[1]):
+            raise ValueError(f"release.after must be null or [lo, hi] seconds, got {after!r}")
         self.cases = self.case_table()
         self._timing_scale = 1.0
         self._timing_range: tuple[float, float] | None = None
@@ -96,6 +110,13 @@ class DOSScenario(Scenario):
             "approach_distance": 40.0,  # [m]
         }
         cfg["reward"]["idle"] = -0.2
+        # an ego standing this close before the conflict point for ``after`` seconds (drawn
+        # per episode from the range; null: never) releases the actor (module docstring)
+        cfg["release"] = {
+            "after": [1.0, 3.0],  # [s]
+            "within": 20.0,  # [m] front bumper to the conflict point, at most
+            "gap": 1.5,  # [m] ... and at least
+        }
         return cfg
 
     @property
@@ -189,6 +210,9 @@ class DOSScenario(Scenario):
         self._v_prev: float | None = None
         self.place(sim, rng)
         self.hidden = self.spawn_hidden(sim)
+        after = self.config["release"]["after"]
+        self._release_after = math.inf if after is None else float(rng.uniform(*after))
+        self._stood = 0.0
 
     def place(self, sim: SumoSession, rng: np.random.Generator) -> None:
         """Insert the occluders (and other pre-placed actors) of the case."""
@@ -210,6 +234,12 @@ class DOSScenario(Scenario):
         s_ego = float(self.path.project(ego.xy[None])[0][0])
         to_conflict = self.hidden.ego_s_conflict - (s_ego + self.hidden.meet_at)
         t_ego = arrival_time(to_conflict, ego.speed, accel, v_max=self.config["ego"]["max_speed"])
+        rel = self.config["release"]
+        bumper_gap = self.hidden.ego_s_conflict - (s_ego + 0.5 * ego.length)
+        near = rel["gap"] <= bumper_gap <= rel["within"]
+        self._stood = self._stood + dt if ego.speed < STOPPED_SPEED and near else 0.0
+        if self._stood >= self._release_after:
+            self.hidden.release()
         self.hidden.advance(sim, world, t_ego, dt)
 
     def set_signals(self, *, ns_green: bool) -> None:
@@ -305,6 +335,7 @@ class HiddenActor:
             is in the ego's path only for a fraction of a second).
         v_max: top speed while adapting [m/s].
         v_min: least speed once committed [m/s].
+        v_case: the case's walking / driving speed [m/s], kept once released.
         accel: speed change limit [m/s²].
         pedestrian: moved by the scenario (``moveToXY``) rather than driven by SUMO.
     """
@@ -320,6 +351,7 @@ class HiddenActor:
         timing: float,
         v_max: float,
         v_min: float,
+        v_case: float,
         accel: float,
         pedestrian: bool,
         meet_at: float,
@@ -330,21 +362,31 @@ class HiddenActor:
         self.aid, self.path, self.pedestrian = aid, path, pedestrian
         self.s_conflict, self.s_commit, self.ego_s_conflict = s_conflict, s_commit, ego_s_conflict
         self.timing, self.v_max, self.v_min, self.accel = timing, v_max, v_min, accel
-        self.meet_at = meet_at
+        self.v_case, self.meet_at = v_case, meet_at
         self.s, self.v = float(s0), 0.0
         self.committed = False
+        #: released by a standing ego (:meth:`release`): it goes at its case speed
+        self.released = False
         #: simulation time at which it reached the conflict point [s] (None: not yet)
         self.reached_at: float | None = None
 
     def target_speed(self, t_ego: float) -> float:
         """Speed [m/s] that meets the ego at the conflict point, 0 when no meeting is
         possible (the ego stops first or is already there)."""
+        if self.released:
+            return self.v_case
         if self.committed:
             return max(self.v, self.v_min)
         if not math.isfinite(t_ego):
             return 0.0
         remaining = self.s_conflict - self.s
         return remaining / max(self.timing * t_ego, 1e-3)
+
+    def release(self) -> None:
+        """The ego stands for it: an actor not yet committed commits and goes at its case
+        speed (a committed one keeps its schedule)."""
+        if not self.committed:
+            self.committed = self.released = True
 
     def advance(self, sim: SumoSession, world: WorldSnapshot, t_ego: float, dt: float) -> None:
         """Set this step's speed from the ego's predicted arrival ``t_ego`` [s]."""
@@ -411,6 +453,7 @@ class PedestrianDOS(DOSScenario):
             timing=p["timing"],
             v_max=4.0,
             v_min=COMMITTED_FLOOR * p["ped_speed"],
+            v_case=p["ped_speed"],
             accel=4.0,
             pedestrian=True,
             meet_at=2.25,
@@ -443,6 +486,7 @@ class VehicleDOS(DOSScenario):
             timing=self.params["timing"],
             v_max=20.0,
             v_min=COMMITTED_FLOOR * self.params["hidden_speed"],
+            v_case=self.params["hidden_speed"],
             accel=6.0,
             pedestrian=False,
             meet_at=0.0,
