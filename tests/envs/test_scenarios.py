@@ -261,6 +261,41 @@ def test_holding_the_speed_never_passes_a_train_case(core_factory, name):
         assert goals == 0, (action, goals)
 
 
+def _stand_before_the_crossing(core, within: float) -> dict:
+    """Cruise at 7 m/s until the front bumper is ``within`` m of the conflict point, then
+    full brake to the end."""
+    sc, braking = core.scenario, False
+
+    def policy(c):
+        nonlocal braking
+        ego = c.world.ego
+        braking = braking or sc.hidden.ego_s_conflict - (c._s_ego + 0.5 * ego.length) < within
+        return -1.0 if braking else sc.speed_to_action(ego.speed, 7.0)
+
+    return _episode(core, policy, 0)
+
+
+@pytest.mark.parametrize("release", [True, False])
+def test_an_ego_standing_before_the_crossing_releases_the_pedestrian(core_factory, release):
+    """DOS1, train cases 0 and 1: an ego that stops ~15 m before the crossing, before the
+    pedestrian committed, lets it cross (it is released after 1–3 s and reaches the conflict
+    point, nothing collides); with ``release.after: null`` both stand to the time limit.
+    Standing from the first step, far from the crossing, releases nothing."""
+    cfg = {} if release else {"release": {"after": None}}
+    core = core_factory("dos1", town="train", case=0, action_repeat=4, config=cfg)
+    for case in (0, 1):
+        core.scenario.case = case
+        r = _stand_before_the_crossing(core, within=20.0)
+        hidden = core.scenario.hidden
+        assert r["truncated"] and not r["collision"]
+        assert hidden.released is release
+        assert (hidden.reached_at is not None) is release, (case, hidden.reached_at)
+    r = _episode(core, lambda c: -1.0, 0)
+    assert r["truncated"] and not core.scenario.hidden.released
+    with pytest.raises(ValueError, match=r"release\.after"):
+        make_scenario("dos1", config={"release": {"after": [3.0, 1.0]}})
+
+
 @pytest.mark.parametrize("name", ["dos1", "dos2", "dos3", "dos4"])
 def test_an_early_hidden_actor_lets_a_blind_driver_pass(core_factory, name):
     """The timing curriculum's lever (``timing_scale``): at half the case's timing the hidden
