@@ -292,8 +292,9 @@ def test_an_ego_standing_before_the_crossing_releases_the_pedestrian(core_factor
         assert (hidden.reached_at is not None) is release, (case, hidden.reached_at)
     r = _episode(core, lambda c: -1.0, 0)
     assert r["truncated"] and not core.scenario.hidden.released
-    with pytest.raises(ValueError, match=r"release\.after"):
-        make_scenario("dos1", config={"release": {"after": [3.0, 1.0]}})
+    for bad in ([3.0, 1.0], 2.0):
+        with pytest.raises(ValueError, match=r"release\.after"):
+            make_scenario("dos1", config={"release": {"after": bad}})
 
 
 @pytest.mark.parametrize("name", ["dos1", "dos2", "dos3", "dos4"])

@@ -88,7 +88,8 @@ class DOSScenario(Scenario):
                 raise ValueError(f"case must be an int in [0, 25), 'train' or 'eval', got {case!r}")
             self.case = None
         after = self.config["release"]["after"]
-        if after is not None and not (len(after) == 2 and 0.0 <= after[0] <= after[1]):
+        ok = isinstance(after, (list, tuple)) and len(after) == 2 and 0.0 <= after[0] <= after[1]
+        if after is not None and not ok:
             raise ValueError(f"release.after must be null or [lo, hi] seconds, got {after!r}")
         self.cases = self.case_table()
         self._timing_scale = 1.0
