@@ -1,4 +1,4 @@
-# PPO on DOS1 and DOS2 (--scenario picks it; DOS3 and DOS4 have their own), from the reward
+# PPO on DOS2 (--scenario picks it; DOS1, DOS3 and DOS4 have their own), from the reward
 # alone (recipe: reward). Only what differs from the defaults (aegis.config: the paper's PPO,
 # SB3 defaults otherwise) is here; measured in docs/training.md "The reward-only recipe"
 recipe: reward
