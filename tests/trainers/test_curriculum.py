@@ -11,7 +11,12 @@ from aegis.trainers.ppo import PPO
 
 
 def _cfg(*overrides: tuple[str, str]) -> dict:
-    return load_config("ppo", scenario="dos1", overrides=[*overrides, ("network.hidden", "32")])
+    """DOS1's PPO config with no timing draw of its own (``ppo_dos1.yaml`` draws one), then
+    ``overrides``."""
+    base = [("env.timing_draw", "null")]
+    return load_config(
+        "ppo", scenario="dos1", overrides=[*base, *overrides, ("network.hidden", "32")]
+    )
 
 
 def _scale(scenario) -> float:
