@@ -3,7 +3,7 @@
     python benchmarks/ppo_start_reach.py [--scenario dos1] [--episodes 40] [--offsets 0 0.3]
 
 Builds the PPO policy exactly as the trainer does (``aegis.build.make_ppo_modules``, the
-shipped ``ppo_dos.yaml``, torch seeded with ``--seed``) once per ``network.loc_offset``, and
+scenario's shipped PPO YAML, torch seeded with ``--seed``) once per ``network.loc_offset``, and
 drives its samples (``ExplorationType.RANDOM``: what PPO's first batch collects) in the
 scenario's train cases; prints, side by side in one run, the share of episodes that reach
 the goal, collide or time out, the distance travelled, the mean action and the return. PPO

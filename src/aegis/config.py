@@ -331,7 +331,7 @@ def apply_override(cfg: dict, dotted: str, raw: str) -> None:
 def config_path(algo: str, scenario: str, recipe: str = "reward") -> Path:
     """The shipped YAML of a recipe: ``configs/{algo}_{scenario}.yaml`` (reward) or
     ``configs/{recipe}/{algo}_{scenario}.yaml``; where a scenario has none of its own, its
-    family's (``configs/ppo_dos.yaml`` for every DOS scenario)."""
+    family's (``configs/ppo_dos.yaml`` for DOS)."""
     folder = CONFIG_DIR if recipe == "reward" else CONFIG_DIR / recipe
     own = folder / f"{algo}_{scenario}.yaml"
     if own.exists() or scenario not in SCENARIOS:

@@ -11,7 +11,7 @@ from aegis.trainers.ppo import PPO
 
 
 def _cfg(*overrides: tuple[str, str]) -> dict:
-    """DOS1's PPO config with no timing draw of its own (``ppo_dos1.yaml`` draws one), then
+    """DOS1's PPO config with no timing draw of its own (``ppo_dos.yaml`` draws one), then
     ``overrides``."""
     base = [("env.timing_draw", "null")]
     return load_config(
