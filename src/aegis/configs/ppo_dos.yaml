@@ -1,7 +1,8 @@
 # PPO on the DOS family from the reward alone (recipe: reward): DOS1–DOS4, --scenario picks
 # one. What differs from the defaults (aegis.config: the paper's PPO, SB3 defaults
-# otherwise), measured in docs/training.md "The reward-only recipe" and RESULTS.md ("PPO on DOS3", "DOS2 and DOS4 with DOS3's keys",
-# "DOS2 with DOS3's keys, after the standing ego's release", "DOS1 with DOS3's keys")
+# otherwise), measured in docs/training.md "The reward-only recipe" and RESULTS.md ("PPO on
+# DOS3", "DOS2 and DOS4 with DOS3's keys", "DOS2 with DOS3's keys, after the standing ego's
+# release", "DOS1 with DOS3's keys")
 recipe: reward
 total_frames: 98304  # 48 batches of 2,048 decisions
 # a decision every 4 SUMO steps (0.4 s); each training reset draws the hidden actor's timing
