@@ -321,6 +321,33 @@ def test_every_shipped_recipe_resolves_as_the_frozen_copy():
         assert load_config(algo, scenario=scenario, recipe=recipe) == want, key
 
 
+def test_a_yaml_extends_another_beside_it(tmp_path: Path):
+    """``extends`` applies the named YAML first, then the file's own keys (nested sections
+    merge key by key); a cycle and a path outside the folder are refused."""
+    (tmp_path / "base.yaml").write_text("total_frames: 4096\noptim: {epochs: 4, lr: 0.001}\n")
+    (tmp_path / "mid.yaml").write_text("extends: base.yaml\noptim: {epochs: 2}\n")
+    (tmp_path / "top.yaml").write_text("extends: mid.yaml\nseed: 7\n")
+    cfg = load_config("ppo", path=tmp_path / "top.yaml")
+    assert (cfg["total_frames"], cfg["seed"]) == (4096, 7)
+    assert (cfg["optim"]["epochs"], cfg["optim"]["lr"]) == (2, 0.001)
+    (tmp_path / "base.yaml").write_text("extends: top.yaml\n")
+    with pytest.raises(ValueError, match=r"extends itself: top\.yaml -> mid\.yaml -> base"):
+        load_config("ppo", path=tmp_path / "top.yaml")
+    (tmp_path / "out.yaml").write_text("extends: ../base.yaml\n")
+    with pytest.raises(ValueError, match="extends must name a YAML beside it"):
+        load_config("ppo", path=tmp_path / "out.yaml")
+    (tmp_path / "gone.yaml").write_text("extends: missing.yaml\n")
+    with pytest.raises(ValueError, match=r"cannot read config .*missing\.yaml"):
+        load_config("ppo", path=tmp_path / "gone.yaml")
+    # the imitation recipe's DOS1 YAML is its family's plus the one-hot class groups
+    family = load_config("ppo", scenario="dos3", recipe="imitation")
+    dos1 = load_config("ppo", scenario="dos1", recipe="imitation")
+    assert dos1["network"].pop("class_encoding") == "groups"
+    family["network"].pop("class_encoding")
+    family["env"]["scenario"] = "dos1"
+    assert dos1 == family
+
+
 def _restated(data: dict, default: dict, prefix: str = "") -> list[str]:
     """The keys of a YAML mapping equal to their defaults (a scenario's name and the recipe
     label excepted: they say what the file is)."""

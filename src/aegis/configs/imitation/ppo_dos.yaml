@@ -1,4 +1,5 @@
-# PPO on DOS3 and DOS4 (--scenario picks it) (recipe: imitation — RL from a privileged
+# PPO on the DOS family: DOS3 and DOS4 as it is (--scenario picks one), DOS1 and DOS2 through
+# their own YAMLs, which extend it (recipe: imitation — RL from a privileged
 # driver's labels). The paper's PPO (lr 3e-4, value coefficient 0.5, clip 0.2, alpha 0.05,
 # beta 0; SB3 defaults otherwise: aegis.config) except:
 # a decision every 4 SUMO steps; 4 epochs per batch at lr 1e-4; the ego speed as an input after
