@@ -331,7 +331,8 @@ def apply_override(cfg: dict, dotted: str, raw: str) -> None:
 def _yaml_layers(path: Path, below: tuple[Path, ...] = ()) -> list[dict[str, Any]]:
     """A YAML's mappings in the order they apply: a top-level ``extends: NAME.yaml`` (a file
     in the same folder) puts that file's layers first, so a scenario's YAML holds only what
-    differs from its family's."""
+    differs from its family's. Layers merge section by section, except ``env.scenario_config``,
+    which a later layer replaces whole (as an override does)."""
     if path.resolve() in below:
         chain = " -> ".join(q.name for q in (*below, path.resolve()))
         raise ValueError(f"config {str(path)!r} extends itself: {chain}")

@@ -367,9 +367,13 @@ def test_every_yaml_key_differs_from_its_default():
     for path in sorted(CONFIG_DIR.rglob("*.yaml")):
         if "sweeps" in path.parts:
             continue
-        base = DEFAULTS[path.name.split("_")[0]]
-        restated = _restated(yaml.safe_load(path.read_text()), base)
-        assert not restated, f"{path.name} restates defaults: {restated}"
+        algo = path.name.split("_")[0]
+        data = yaml.safe_load(path.read_text())
+        # an extending YAML holds only what differs from the one it extends
+        parent = data.pop("extends", None)
+        base = load_config(algo, path=path.parent / parent) if parent else DEFAULTS[algo]
+        restated = _restated(data, base)
+        assert not restated, f"{path.name} restates defaults (or what it extends): {restated}"
 
 
 def test_every_config_key_has_a_meaning_and_docs_config_md_is_current():
