@@ -333,8 +333,9 @@ def _yaml_layers(path: Path, below: tuple[Path, ...] = ()) -> list[dict[str, Any
     in the same folder) puts that file's layers first, so a scenario's YAML holds only what
     differs from its family's. Layers merge section by section, except ``env.scenario_config``,
     which a later layer replaces whole (as an override does)."""
-    if path.resolve() in below:
-        chain = " -> ".join(q.name for q in (*below, path.resolve()))
+    here = path.resolve()
+    if here in below:
+        chain = " -> ".join(q.name for q in (*below, here))
         raise ValueError(f"config {str(path)!r} extends itself: {chain}")
     try:
         data = yaml.safe_load(path.read_text()) or {}
@@ -349,7 +350,7 @@ def _yaml_layers(path: Path, below: tuple[Path, ...] = ()) -> list[dict[str, Any
         raise ValueError(
             f"config {str(path)!r}: extends must name a YAML beside it, got {parent!r}"
         )
-    return [*_yaml_layers(path.parent / parent, (*below, path.resolve())), data]
+    return [*_yaml_layers(path.parent / parent, (*below, here)), data]
 
 
 def config_path(algo: str, scenario: str, recipe: str = "reward") -> Path:
