@@ -157,14 +157,17 @@ def _encoder_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
         "channels": tuple(n["channels"]),
         "d": n["d"],
         "class_groups": class_groups(n["class_encoding"]),
+        "groups_in_plane": n["class_encoding"] == "groups2d",
     }
 
 
 def class_groups(encoding: str) -> list[tuple[int, ...]] | None:
     """``network.class_encoding`` (checked by the config's ``validate``) → the encoder's
     ``class_groups``: ``id`` (one channel of class id / (N − 1) per frame) → None;
-    ``groups`` → :data:`CLASS_GROUPS` (one-hot). Any other name: ``KeyError``."""
-    return {"id": None, "groups": list(CLASS_GROUPS.values())}[encoding]
+    ``groups`` → :data:`CLASS_GROUPS` (one-hot), ``groups2d`` → the same groups, laid out on
+    a circle in two channels. Any other name: ``KeyError``."""
+    groups = list(CLASS_GROUPS.values())
+    return {"id": None, "groups": groups, "groups2d": groups}[encoding]
 
 
 def make_td3_actor(cfg: dict[str, Any]) -> TensorDictModule:

@@ -45,7 +45,8 @@ _COMMON: dict[str, Any] = {
         "teacher": "scripted",
     },
     # class_encoding: id = each frame one channel, class id / (N - 1) (the original single
-    # channel); groups = one 0/1 channel per class group (aegis.envs.classes.CLASS_GROUPS)
+    # channel); groups = one 0/1 channel per class group (aegis.envs.classes.CLASS_GROUPS);
+    # groups2d = the same groups as points on a circle, two channels per frame
     # critic: pixels = the critic reads the camera frames (the paper's); state = the
     # simulator's low-dimensional state, in training only (asymmetric actor-critic; the
     # policy still drives from pixels; aegis.models.state_critic)
@@ -258,7 +259,7 @@ PRE_KEY_VALUES: dict[str, dict[str, Any]] = {
 #: the methods (paper Table 1 and baselines)
 METHODS = ("aegis", "vanilla", "cam", "random", "bc")
 #: network.class_encoding values (aegis.build.class_groups)
-CLASS_ENCODINGS = ("id", "groups")
+CLASS_ENCODINGS = ("id", "groups", "groups2d")
 RECIPES = ("reward", "imitation")
 #: exploration.space values (TD3's exploration noise)
 NOISE_SPACES = ("action", "acceleration")

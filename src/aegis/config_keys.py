@@ -38,7 +38,8 @@ MEANINGS: dict[str, str] = {
     "network.d": "width of the self-attention's queries, keys and values",
     "network.hidden": "width of the MLP heads",
     "network.class_encoding": "id = one channel per frame, class id / (N - 1) | groups = one "
-    "0/1 channel per class group",
+    "0/1 channel per class group | groups2d = the groups as points on a circle, two channels "
+    "per frame",
     "network.critic": "pixels = the critic (TD3) or value (PPO) reads the camera frames | state "
     "= the simulator's low-dimensional state, in training only (the policy still drives from "
     "pixels)",

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -220,3 +222,21 @@ def test_class_ids_as_one_scalar_channel_or_one_hot_groups():
     assert feat.shape == (1, 56 * 7 * 12) and att.shape == (1, 7, 56)
     with pytest.raises(ValueError, match="at least one group"):
         PPOTrunk(n_cameras=3, class_groups=[])
+
+    # in the plane: two channels a frame; groups on the unit circle, pairwise apart; sky at 0
+    plane = PPOTrunk(
+        n_cameras=3, frames=2, class_groups=list(CLASS_GROUPS.values()), groups_in_plane=True
+    ).encoder
+    x, _ = _side_by_side(px, 2, 3, plane.class_table)
+    assert x.shape == (1, 4, 45, 240) and plane.conv[0].in_channels == 4
+    points = {name: plane.class_table[ids[0]] for name, ids in CLASS_GROUPS.items()}
+    assert all(torch.linalg.norm(p).item() == pytest.approx(1.0) for p in points.values())
+    gap = min(
+        torch.linalg.norm(points[a] - points[b]).item() for a in points for b in points if a < b
+    )
+    assert gap == pytest.approx(2 * math.sin(math.pi / k))
+    assert torch.equal(x[0, 2:, 10, 80 + 20], points["person"])  # frame 1, camera 1
+    assert torch.equal(x[0, 2:, 30, 160 + 5], points["vehicle"])
+    assert torch.equal(x[0, :2, 0, 0], torch.zeros(2))  # sky: the origin
+    with pytest.raises(ValueError, match="groups_in_plane needs class_groups"):
+        PPOTrunk(n_cameras=3, groups_in_plane=True)

@@ -30,6 +30,7 @@ from aegis.config import (
     training_towns,
 )
 from aegis.config_keys import MEANINGS
+from aegis.models.policy import AttentionEncoder
 
 CONFIGS = sorted([*CONFIG_DIR.glob("*.yaml"), *(CONFIG_DIR / "imitation").glob("*.yaml")])
 SWEEPS = sorted((CONFIG_DIR / "sweeps").glob("*.yaml"))
@@ -284,7 +285,11 @@ def test_class_encoding_groups_builds_a_one_hot_encoder_and_an_unknown_one_is_re
     )
     actor, _ = make_ppo_modules(cfg, SPEC)
     assert actor.module[0].module.encoder.class_table.shape[1] == 5
-    with pytest.raises(ValueError, match=r"class_encoding must be one of \('id', 'groups'\)"):
+    cfg = load_config("ppo", scenario="dos2", overrides=[("network.class_encoding", "groups2d")])
+    actor, _ = make_ppo_modules(cfg, SPEC)
+    (encoder,) = (m for m in actor.modules() if isinstance(m, AttentionEncoder))
+    assert encoder.class_table.shape[1] == 2 and encoder.conv[0].in_channels == 2 * 3
+    with pytest.raises(ValueError, match=r"class_encoding must be one of \('id', 'groups', 'gr"):
         load_config("ppo", scenario="dos1", overrides=[("network.class_encoding", "onehot")])
 
 

@@ -62,6 +62,10 @@ class AttentionEncoder(nn.Module):
             look alike to the first convolution, and a few pedestrian pixels are a faint bump
             in that field); groups of class ids (e.g. :data:`~aegis.envs.classes.CLASS_GROUPS`
             values): one 0/1 channel per group and frame (a fixed one-hot, not learned).
+        groups_in_plane: with ``class_groups``, two channels per frame instead of one per
+            group: group ``g`` of ``k`` is the point ``(cos 2πg/k, sin 2πg/k)`` on the unit
+            circle, a class in no group the origin (fixed, not learned). Any two groups lie
+            ≥ 2·sin(π/k) apart, yet the first convolution reads 2 channels a frame, not k.
     """
 
     def __init__(
@@ -75,6 +79,7 @@ class AttentionEncoder(nn.Module):
         d: int = 12,
         channels_last: bool = True,
         class_groups: Sequence[Sequence[int]] | None = None,
+        groups_in_plane: bool = False,
     ) -> None:
         super().__init__()
         if frames < 1 or n_cameras < 1:
@@ -82,6 +87,8 @@ class AttentionEncoder(nn.Module):
         self.frames, self.n_cameras, self.d = frames, n_cameras, d
         k = 1
         if class_groups is None:
+            if groups_in_plane:
+                raise ValueError("groups_in_plane needs class_groups, got class_groups=None")
             self.class_table = None
         else:
             if len(class_groups) == 0:
@@ -90,6 +97,10 @@ class AttentionEncoder(nn.Module):
             for g, ids in enumerate(class_groups):
                 table[list(ids), g] = 1.0
             k = len(class_groups)
+            if groups_in_plane:
+                angle = 2 * math.pi * torch.arange(k) / k
+                table = table @ torch.stack([angle.cos(), angle.sin()], dim=1)  # (N, 2)
+                k = 2
             self.register_buffer("class_table", table, persistent=False)
         self.conv = nn.Sequential(
             nn.Conv2d(frames * k, channels[0], 6),
