@@ -18,7 +18,8 @@ Part 3 times a PPO minibatch on DOS (three cameras: a 7×56 token grid) with the
 value network on separate encoders (the earliest layout), on one shared trunk that the loss
 runs twice (policy, then value), and on one trunk pass per minibatch (the trainer's), all
 with the class ids as one channel per frame; then the trainer's layout with the one-hot class
-groups of the DOS1 / DOS2 YAMLs; and what a run's updates cost at the shipped budget and epochs.
+groups of the DOS1 / DOS2 YAMLs and with those groups in the plane (two channels a frame); and
+what a run's updates cost at the shipped budget and epochs.
 Part 4 times the replay's sample augmentations (``replay_buffer.shift``, ``class_noise``) on
 a batch of the shipped recipe, beside that recipe's update on the same thread count.
 """
@@ -162,7 +163,8 @@ def ppo_seconds_per_minibatch(
     value network on an encoder of its own), ``twice`` (one shared trunk, run by the policy
     and again by the value term), ``once`` (the trainer's: the value head reads the policy
     pass's features). ``encoding``: ``network.class_encoding`` (``id``: one channel per
-    frame; ``groups``: five one-hot channels per frame, the DOS1 / DOS2 YAMLs')."""
+    frame; ``groups``: five one-hot channels per frame, the DOS1 / DOS2 YAMLs'; ``groups2d``:
+    the five groups as points on a circle, two channels per frame)."""
     torch.set_num_threads(threads)
     cfg = load_config(
         "ppo",
@@ -318,11 +320,13 @@ def main() -> None:
         for key, name in layouts.items()
         for t in (1, 2)
     ]
+    encodings = {"groups": "one-hot class groups", "groups2d": "class groups in the plane"}
     prow += [
         (
-            f"run once, one-hot class groups, {t} thread{'s' * (t > 1)}",
-            ppo_seconds_per_minibatch(t, 5, layout="once", encoding="groups"),
+            f"run once, {name}, {t} thread{'s' * (t > 1)}",
+            ppo_seconds_per_minibatch(t, 5, layout="once", encoding=key),
         )
+        for key, name in encodings.items()
         for t in (1, 2)
     ]
     for name, sec in prow:
