@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -20,6 +21,7 @@ from aegis.build import (
 from aegis.config import (
     CONFIG_DIR,
     DEFAULTS,
+    _yaml_layers,
     apply_override,
     config_path,
     flat_defaults,
@@ -195,7 +197,17 @@ def test_sweep_runs_resolve_like_the_cli(path: Path):
                 swept_keys.add("loss.alpha")  # vanilla is α = 0 by definition
             if swept["method"] == "bc" and swept["algo"] == "td3":
                 swept_keys.add("collector.warmup")  # bc is its scripted warm-up, cloned
-            for key, value in _leaves(yaml.safe_load(yml.read_text())):
+            # the YAML's layers (its ``extends`` chain), later ones winning; a later
+            # env.scenario_config replaces an earlier one whole
+            leaves: dict[str, Any] = {}
+            for layer in _yaml_layers(yml):
+                own = dict(_leaves(layer))
+                if any(k.startswith("env.scenario_config.") for k in own):
+                    leaves = {
+                        k: v for k, v in leaves.items() if not k.startswith("env.scenario_config.")
+                    }
+                leaves.update(own)
+            for key, value in leaves.items():
                 if key not in swept_keys:
                     node = swept
                     for part in key.split("."):
