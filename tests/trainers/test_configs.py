@@ -197,16 +197,11 @@ def test_sweep_runs_resolve_like_the_cli(path: Path):
                 swept_keys.add("loss.alpha")  # vanilla is α = 0 by definition
             if swept["method"] == "bc" and swept["algo"] == "td3":
                 swept_keys.add("collector.warmup")  # bc is its scripted warm-up, cloned
-            # the YAML's layers (its ``extends`` chain), later ones winning; a later
-            # env.scenario_config replaces an earlier one whole
+            # the YAML's layers (its ``extends`` chain), later ones winning; _leaves keeps
+            # env.scenario_config whole, so a later one replaces an earlier one whole
             leaves: dict[str, Any] = {}
             for layer in _yaml_layers(yml):
-                own = dict(_leaves(layer))
-                if any(k.startswith("env.scenario_config.") for k in own):
-                    leaves = {
-                        k: v for k, v in leaves.items() if not k.startswith("env.scenario_config.")
-                    }
-                leaves.update(own)
+                leaves.update(_leaves(layer))
             for key, value in leaves.items():
                 if key not in swept_keys:
                     node = swept
@@ -297,8 +292,7 @@ def test_class_encoding_groups_builds_a_one_hot_encoder_and_an_unknown_one_is_re
     )
     actor, _ = make_ppo_modules(cfg, SPEC)
     assert actor.module[0].module.encoder.class_table.shape[1] == 5
-    cfg = load_config("ppo", scenario="dos2", overrides=[("network.class_encoding", "groups2d")])
-    actor, _ = make_ppo_modules(cfg, SPEC)
+    actor, _ = make_ppo_modules(load_config("ppo", scenario="dos2"), SPEC)  # ppo_dos2: groups2d
     (encoder,) = (m for m in actor.modules() if isinstance(m, AttentionEncoder))
     assert encoder.class_table.shape[1] == 2 and encoder.conv[0].in_channels == 2 * 3
     with pytest.raises(ValueError, match=r"class_encoding must be one of \('id', 'groups', 'gr"):
